@@ -1,0 +1,159 @@
+"""Labelled collision datasets: sampling, storage (one ``.npz``, written atomically), splits.
+
+A dataset file holds:
+- ``q``: (N, dof) float64 configurations, radians;
+- ``collides``: (N,) bool ground-truth labels, True = in collision;
+- ``fingerprint``: the scene fingerprint (str) the labels belong to;
+- ``scene``: the scene name (str); ``source``: how the samples were drawn (str, e.g. "uniform");
+- ``seed``: the sampling seed (int, -1 when not applicable).
+"""
+
+from __future__ import annotations
+
+import io
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .errors import DatasetError
+from .groundtruth import label
+from .files import atomic_write_bytes
+from .scene import Scene
+
+REQUIRED = ("q", "collides", "fingerprint")
+
+
+@dataclass
+class Dataset:
+    """Configurations (N, dof) radians with labels (N,) bool, bound to a scene by fingerprint."""
+
+    q: NDArray[np.float64]
+    collides: NDArray[np.bool_]
+    fingerprint: str
+    scene: str = ""
+    source: str = "uniform"
+    seed: int = -1
+
+    def __post_init__(self) -> None:
+        self.q = np.asarray(self.q, dtype=np.float64)
+        self.collides = np.asarray(self.collides, dtype=bool)
+        if self.q.ndim != 2 or self.collides.shape != (len(self.q),):
+            raise DatasetError(
+                f"q must be (N, dof) and collides (N,); got {self.q.shape} and {self.collides.shape}"
+            )
+
+    def __len__(self) -> int:
+        return len(self.q)
+
+    @property
+    def dof(self) -> int:
+        return self.q.shape[1]
+
+    @property
+    def occupancy(self) -> float:
+        """Fraction of samples in collision (NaN when empty)."""
+        return float(self.collides.mean()) if len(self) else float("nan")
+
+    def subset(self, index: NDArray[np.intp] | slice) -> "Dataset":
+        """A new dataset holding the rows ``index``."""
+        return Dataset(self.q[index], self.collides[index], self.fingerprint, self.scene, self.source, self.seed)
+
+    def split(self, fraction: float, seed: int = 0) -> tuple["Dataset", "Dataset"]:
+        """Shuffle with ``seed`` and split into (first ``fraction``, rest)."""
+        if not 0.0 < fraction < 1.0:
+            raise ValueError(f"fraction: expected a number in (0, 1), got {fraction}")
+        perm = np.random.default_rng(seed).permutation(len(self))
+        cut = int(round(fraction * len(self)))
+        return self.subset(perm[:cut]), self.subset(perm[cut:])
+
+    def check_scene(self, scene: Scene, path: str | Path = "<dataset>") -> None:
+        """Raise DatasetError unless this dataset was labelled for ``scene``."""
+        if self.fingerprint != scene.fingerprint:
+            raise DatasetError(
+                f"{path}: labelled for scene fingerprint {self.fingerprint} ({self.scene or 'unnamed'}), "
+                f"not for scene {scene.name!r} (fingerprint {scene.fingerprint})"
+            )
+        if self.dof != scene.dof:
+            raise DatasetError(f"{path}: configurations have {self.dof} values, scene {scene.name!r} has {scene.dof} DoF")
+
+    def save(self, path: str | Path) -> None:
+        """Write to ``path`` as one .npz, through a temporary file and a rename."""
+        buf = io.BytesIO()
+        np.savez_compressed(
+            buf,
+            q=self.q,
+            collides=self.collides,
+            fingerprint=np.array(self.fingerprint),
+            scene=np.array(self.scene),
+            source=np.array(self.source),
+            seed=np.array(self.seed, dtype=np.int64),
+        )
+        atomic_write_bytes(path, buf.getvalue())
+
+    @classmethod
+    def load(cls, path: str | Path, scene: Scene | None = None) -> "Dataset":
+        """Read a dataset file; with ``scene``, also check that it belongs to that scene."""
+        path = Path(path)
+        if not path.exists():
+            raise DatasetError(f"{path}: no such dataset file")
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                missing = [k for k in REQUIRED if k not in z.files]
+                if missing:
+                    raise DatasetError(f"{path}: not a dcplan dataset (missing {', '.join(missing)})")
+                q, collides = z["q"], z["collides"]
+                meta = {k: z[k] for k in ("fingerprint", "scene", "source", "seed") if k in z.files}
+        except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
+            if isinstance(exc, DatasetError):
+                raise
+            raise DatasetError(f"{path}: not a readable .npz dataset ({exc})") from None
+        if q.ndim != 2 or not np.issubdtype(q.dtype, np.floating):
+            raise DatasetError(f"{path}: field q must be a float (N, dof) array, got {q.dtype} {q.shape}")
+        if collides.shape != (len(q),) or collides.dtype != bool:
+            raise DatasetError(f"{path}: field collides must be a bool ({len(q)},) array, got {collides.dtype} {collides.shape}")
+        ds = cls(
+            q,
+            collides,
+            str(meta["fingerprint"]),
+            str(meta.get("scene", "")),
+            str(meta.get("source", "uniform")),
+            int(meta.get("seed", -1)),
+        )
+        if scene is not None:
+            ds.check_scene(scene, path)
+        return ds
+
+
+def concatenate(datasets: list[Dataset]) -> Dataset:
+    """Join datasets of one scene (same fingerprint) into one; sources are joined with '+'."""
+    if not datasets:
+        raise DatasetError("no datasets to join")
+    fps = {d.fingerprint for d in datasets}
+    if len(fps) != 1:
+        raise DatasetError(f"datasets belong to different scenes (fingerprints {sorted(fps)})")
+    sources = "+".join(dict.fromkeys(d.source for d in datasets))
+    return Dataset(
+        np.concatenate([d.q for d in datasets]),
+        np.concatenate([d.collides for d in datasets]),
+        datasets[0].fingerprint,
+        datasets[0].scene,
+        sources,
+        datasets[0].seed if len(datasets) == 1 else -1,
+    )
+
+
+def uniform_samples(scene: Scene, n: int, seed: int) -> NDArray[np.float64]:
+    """``n`` configurations (n, dof) drawn uniformly within the joint limits with ``seed``."""
+    if n < 0:
+        raise ValueError(f"n: expected a count >= 0, got {n}")
+    rng = np.random.default_rng(seed)
+    return rng.uniform(scene.lower, scene.upper, size=(n, scene.dof))
+
+
+def sample_uniform(scene: Scene, n: int, seed: int = 0, workers: int | None = None, progress: bool = False) -> Dataset:
+    """Draw ``n`` uniform configurations and label them with ground truth on ``workers`` processes."""
+    q = uniform_samples(scene, n, seed)
+    return Dataset(q, label(scene, q, workers=workers, progress=progress), scene.fingerprint, scene.name, "uniform", seed)

@@ -1,0 +1,30 @@
+"""Exceptions raised by dcplan. Every error a user can cause derives from :class:`DcplanError`."""
+
+from __future__ import annotations
+
+
+class DcplanError(Exception):
+    """Root of all dcplan errors: bad input, mismatched files, unsolvable requests."""
+
+
+class SceneError(DcplanError, ValueError):
+    """A scene file or scene description is invalid.
+
+    Attributes:
+        source: the file (or "<dict>") the scene came from.
+        field: dotted path of the offending field, e.g. ``obstacles[3].radius``.
+    """
+
+    def __init__(self, source: str, field: str, message: str) -> None:
+        self.source = source
+        self.field = field
+        where = f"{source}: {field}" if field else source
+        super().__init__(f"{where}: {message}")
+
+
+class DatasetError(DcplanError, ValueError):
+    """A dataset file is missing, malformed, or belongs to another scene."""
+
+
+class ConfigurationError(DcplanError, ValueError):
+    """Configurations have the wrong shape or lie outside the joint limits."""

@@ -1,0 +1,173 @@
+"""The exact collision checker (PyBullet), batched, with parallel labelling over processes.
+
+Pair rules (the paper's accompanying code): a configuration collides when any checked pair has
+signed distance < 0 (touching is free). Checked pairs: every link and base of arm i against every
+link and base of arm j (i < j); every link and base of every arm against every obstacle. When the
+scene enables them, also non-adjacent link pairs within one arm (``self_collision``) and every arm
+link except the base against the floor plane z = 0 (``floor``). Obstacle-obstacle is never checked.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+from collections.abc import Iterator
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .scene import Scene
+from .world import World
+
+BASE = -1  # PyBullet's link index of a body's base
+
+
+class GroundTruth:
+    """Exact checker for one scene: ``check(Q) -> bool[N]``, True = in collision.
+
+    Owns one PyBullet DIRECT client, created on first use. Not thread-safe; for many
+    configurations use :func:`label`, which spreads the work over processes.
+    """
+
+    def __init__(self, scene: Scene) -> None:
+        self.scene = scene
+        self._world: World | None = None
+        self.n_checked = 0
+
+    @property
+    def world(self) -> World:
+        if self._world is None:
+            self._world = World.build(self.scene)
+        return self._world
+
+    def check(self, q: NDArray[np.float64]) -> NDArray[np.bool_]:
+        """Collision labels (N,) bool for configurations (N, dof) or (dof,) radians."""
+        q = np.asarray(q, dtype=np.float64)
+        single = q.ndim == 1
+        q2 = q.reshape(-1, self.scene.dof)
+        out = np.fromiter((self._check_one(row) for row in q2), dtype=bool, count=len(q2))
+        self.n_checked += len(q2)
+        return out[0] if single else out  # type: ignore[return-value]
+
+    __call__ = check
+
+    def _check_one(self, q: NDArray[np.float64]) -> bool:
+        import pybullet as p
+
+        w = self.world
+        w.set_configuration(q)
+        p.performCollisionDetection(physicsClientId=w.client)
+        for c in p.getContactPoints(physicsClientId=w.client):
+            if c[8] < 0.0 and self._counts(c[1], c[3], c[2], c[4]):
+                return True
+        return False
+
+    def _counts(self, body_a: int, link_a: int, body_b: int, link_b: int) -> bool:
+        """Whether a contact between (body, link) pairs counts under the scene's rules."""
+        w = self.world
+        arms = w.arms
+        a_arm, b_arm = body_a in arms, body_b in arms
+        if a_arm and b_arm:
+            if body_a != body_b:
+                return True
+            return self.scene.collision.self_collision and abs(link_a - link_b) > 1
+        if a_arm or b_arm:
+            other, link = (body_b, link_a) if a_arm else (body_a, link_b)
+            if other == w.floor:
+                return link != BASE
+            return other in w.obstacles
+        return False
+
+    def close(self) -> None:
+        if self._world is not None:
+            self._world.close()
+            self._world = None
+
+    def __del__(self) -> None:  # pragma: no cover - best effort at interpreter exit
+        try:
+            self.close()
+        except Exception:
+            pass
+
+
+# --------------------------------------------------------------------------- process pool
+
+_worker: GroundTruth | None = None
+
+
+def _init_worker(scene: Scene) -> None:
+    global _worker
+    # pybullet prints its build time on import, straight to fd 1: keep it off the user's terminal.
+    saved = os.dup(1)
+    try:
+        with open(os.devnull, "w") as devnull:
+            os.dup2(devnull.fileno(), 1)
+            import pybullet  # noqa: F401
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+    _worker = GroundTruth(scene)
+
+
+def _work(chunk: NDArray[np.float64]) -> NDArray[np.bool_]:
+    assert _worker is not None
+    return _worker.check(chunk)
+
+
+def default_workers() -> int:
+    """All cores this process may use."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - non-Linux
+        return os.cpu_count() or 1
+
+
+def _chunks(q: NDArray[np.float64], size: int) -> Iterator[NDArray[np.float64]]:
+    for i in range(0, len(q), size):
+        yield q[i : i + size]
+
+
+def label(
+    scene: Scene,
+    q: NDArray[np.float64],
+    workers: int | None = None,
+    progress: bool = False,
+    chunk: int | None = None,
+) -> NDArray[np.bool_]:
+    """Ground-truth labels (N,) bool for configurations (N, dof), on ``workers`` processes.
+
+    Each worker process builds its own PyBullet client. ``workers=1`` runs in this process.
+    ``progress`` shows a tqdm bar over configurations.
+    """
+    q = np.ascontiguousarray(np.asarray(q, dtype=np.float64).reshape(-1, scene.dof))
+    workers = default_workers() if workers is None else int(workers)
+    if workers < 1:
+        raise ValueError(f"workers: expected an integer >= 1, got {workers}")
+    size = chunk or int(np.clip(len(q) // (workers * 8), 32, 1024))
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(q), unit="cfg", desc="ground truth", leave=False)
+    parts: list[NDArray[np.bool_]] = []
+    try:
+        if workers == 1 or len(q) <= size:
+            gt = GroundTruth(scene)
+            try:
+                for c in _chunks(q, size):
+                    parts.append(gt.check(c))
+                    if bar:
+                        bar.update(len(c))
+            finally:
+                gt.close()
+        else:
+            ctx = mp.get_context("spawn")
+            with ctx.Pool(workers, initializer=_init_worker, initargs=(scene,)) as pool:
+                for r in pool.imap(_work, _chunks(q, size)):
+                    parts.append(r)
+                    if bar:
+                        bar.update(len(r))
+    finally:
+        if bar:
+            bar.close()
+    return np.concatenate(parts) if parts else np.zeros(0, dtype=bool)
