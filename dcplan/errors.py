@@ -28,3 +28,8 @@ class DatasetError(DcplanError, ValueError):
 
 class ConfigurationError(DcplanError, ValueError):
     """Configurations have the wrong shape or lie outside the joint limits."""
+
+
+class ModelError(DcplanError, ValueError):
+    """A model file is missing, malformed, not a dcplan model, or fitted on another scene; or a
+    model's hyperparameters are invalid."""
