@@ -127,6 +127,74 @@ def _chunks(q: NDArray[np.float64], size: int) -> Iterator[NDArray[np.float64]]:
         yield q[i : i + size]
 
 
+class LabelPool:
+    """A pool of ``workers`` processes, each with its own PyBullet world of ``scene``.
+
+    Reuse one pool for many :meth:`label` calls to pay the start-up (about a second) once::
+
+        with LabelPool(scene, workers=2) as pool:
+            y = pool.label(q)
+    """
+
+    def __init__(self, scene: Scene, workers: int | None = None) -> None:
+        workers = default_workers() if workers is None else int(workers)
+        if workers < 1:
+            raise ValueError(f"workers: expected an integer >= 1, got {workers}")
+        self.scene = scene
+        self.workers = workers
+        self._pool = mp.get_context("spawn").Pool(workers, initializer=_init_worker, initargs=(scene,))
+
+    def label(self, q: NDArray[np.float64], progress: bool = False, chunk: int | None = None) -> NDArray[np.bool_]:
+        """Ground-truth labels (N,) bool for configurations (N, dof) radians."""
+        q = np.ascontiguousarray(np.asarray(q, dtype=np.float64).reshape(-1, self.scene.dof))
+        size = chunk or _chunk_size(len(q), self.workers)
+        with _progress(len(q), progress) as bar:
+            parts = []
+            for r in self._pool.imap(_work, _chunks(q, size)):
+                parts.append(r)
+                bar.update(len(r))
+        return np.concatenate(parts) if parts else np.zeros(0, dtype=bool)
+
+    def close(self) -> None:
+        self._pool.terminate()
+        self._pool.join()
+
+    def __enter__(self) -> "LabelPool":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def _chunk_size(n: int, workers: int) -> int:
+    return int(np.clip(n // (workers * 8), 32, 1024))
+
+
+class _NoBar:
+    def update(self, n: int) -> None:
+        pass
+
+
+class _progress:
+    """A tqdm bar over configurations when ``enabled``, else a no-op (context manager)."""
+
+    def __init__(self, total: int, enabled: bool) -> None:
+        self.total, self.enabled = total, enabled
+
+    def __enter__(self):  # type: ignore[no-untyped-def]
+        if not self.enabled:
+            self.bar = _NoBar()
+        else:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=self.total, unit="cfg", desc="ground truth", leave=False)
+        return self.bar
+
+    def __exit__(self, *exc: object) -> None:
+        if self.enabled:
+            self.bar.close()
+
+
 def label(
     scene: Scene,
     q: NDArray[np.float64],
@@ -136,38 +204,24 @@ def label(
 ) -> NDArray[np.bool_]:
     """Ground-truth labels (N,) bool for configurations (N, dof), on ``workers`` processes.
 
-    Each worker process builds its own PyBullet client. ``workers=1`` runs in this process.
-    ``progress`` shows a tqdm bar over configurations.
+    Each worker process builds its own PyBullet client. ``workers=1`` (or a batch smaller than one
+    chunk) runs in this process. ``progress`` shows a tqdm bar over configurations.
     """
     q = np.ascontiguousarray(np.asarray(q, dtype=np.float64).reshape(-1, scene.dof))
     workers = default_workers() if workers is None else int(workers)
     if workers < 1:
         raise ValueError(f"workers: expected an integer >= 1, got {workers}")
-    size = chunk or int(np.clip(len(q) // (workers * 8), 32, 1024))
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=len(q), unit="cfg", desc="ground truth", leave=False)
-    parts: list[NDArray[np.bool_]] = []
+    size = chunk or _chunk_size(len(q), workers)
+    if workers > 1 and len(q) > size:
+        with LabelPool(scene, workers) as pool:
+            return pool.label(q, progress=progress, chunk=size)
+    gt = GroundTruth(scene)
     try:
-        if workers == 1 or len(q) <= size:
-            gt = GroundTruth(scene)
-            try:
-                for c in _chunks(q, size):
-                    parts.append(gt.check(c))
-                    if bar:
-                        bar.update(len(c))
-            finally:
-                gt.close()
-        else:
-            ctx = mp.get_context("spawn")
-            with ctx.Pool(workers, initializer=_init_worker, initargs=(scene,)) as pool:
-                for r in pool.imap(_work, _chunks(q, size)):
-                    parts.append(r)
-                    if bar:
-                        bar.update(len(r))
+        with _progress(len(q), progress) as bar:
+            parts = []
+            for c in _chunks(q, size):
+                parts.append(gt.check(c))
+                bar.update(len(c))
     finally:
-        if bar:
-            bar.close()
+        gt.close()
     return np.concatenate(parts) if parts else np.zeros(0, dtype=bool)
