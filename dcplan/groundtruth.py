@@ -62,6 +62,27 @@ class GroundTruth:
                 return True
         return False
 
+    def colliding_links(self, q: NDArray[np.float64]) -> set[tuple[int, int]]:
+        """Arm links in a counted contact at one configuration ``q`` (dof,) radians.
+
+        Returns a set of ``(arm, link)``: arm in scene order, link a URDF link index along the
+        chain (0 = the base ``link_0``, i = PyBullet link i - 1). Empty exactly when
+        :meth:`check` says free. Used by the viewer to colour the links that collide.
+        """
+        import pybullet as p
+
+        w = self.world
+        w.set_configuration(np.asarray(q, dtype=np.float64).reshape(self.scene.dof))
+        p.performCollisionDetection(physicsClientId=w.client)
+        arm_of = {body: i for i, body in enumerate(w.arms)}
+        hits: set[tuple[int, int]] = set()
+        for c in p.getContactPoints(physicsClientId=w.client):
+            if c[8] < 0.0 and self._counts(c[1], c[3], c[2], c[4]):
+                for body, link in ((c[1], c[3]), (c[2], c[4])):
+                    if body in arm_of:
+                        hits.add((arm_of[body], link - BASE))
+        return hits
+
     def _counts(self, body_a: int, link_a: int, body_b: int, link_b: int) -> bool:
         """Whether a contact between (body, link) pairs counts under the scene's rules."""
         w = self.world
