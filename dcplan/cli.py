@@ -167,6 +167,154 @@ def build_parser() -> argparse.ArgumentParser:
 EXTRA_COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = []
 
 
+# --------------------------------------------------------------------------- plan
+
+
+def _configuration_arg(text: str) -> str:
+    return text.strip()
+
+
+def _parse_configuration(text: str, what: str, scene: object) -> "np.ndarray | None":
+    """``random`` -> None; otherwise comma-separated radians (length is checked by plan())."""
+    from .errors import ConfigurationError
+
+    if text.lower() == "random":
+        return None
+    try:
+        return np.array([float(v) for v in text.replace(" ", "").split(",") if v != ""], dtype=np.float64)
+    except ValueError:
+        raise ConfigurationError(
+            f"--{what}: expected 'random' or comma-separated joint values in radians, got {text!r}"
+        ) from None
+
+
+def load_checker(spec: str, scene: object, threshold: float | None = None) -> tuple[object, str]:
+    """The checker named on the command line: ``groundtruth`` or a model file; and its label."""
+    from .groundtruth import GroundTruth
+
+    if spec.lower() in ("groundtruth", "ground-truth", "gt"):
+        if threshold is not None:
+            raise DcplanError("--threshold applies to a learned checker, not to groundtruth")
+        return GroundTruth(scene), "groundtruth"  # type: ignore[arg-type]
+    path = Path(spec)
+    if not path.exists():
+        raise DcplanError(f"--checker: {spec!r} is neither 'groundtruth' nor an existing model file")
+    from .models import load_model
+
+    model = load_model(path, scene)  # type: ignore[arg-type]
+    if threshold is not None:
+        model.threshold = float(threshold)
+    return model, f"{model.kind} ({path})"
+
+
+def cmd_plan(args: argparse.Namespace) -> int:
+    from .files import atomic_write_text
+    from .groundtruth import GroundTruth
+    from .planning import (
+        DEFAULT_VERIFY_FACTOR,
+        harvest,
+        load_preset,
+        plan,
+        random_free_configuration,
+        repair,
+        verify_path,
+    )
+    from .scene import load_scene
+
+    scene = load_scene(args.scene)
+    preset = load_preset(args.preset)
+    checker, label = load_checker(args.checker, scene, args.threshold)
+    exact = isinstance(checker, GroundTruth)
+    gt = checker if exact else GroundTruth(scene)
+    verify = args.verify or args.repair
+    rng = np.random.default_rng(args.seed)
+    ends = []
+    for what in ("start", "goal"):
+        q = _parse_configuration(getattr(args, what), what, scene)
+        if q is None:  # free under ground truth and under the checker
+            q = random_free_configuration(scene, rng, gt, *(() if exact else (checker,)))
+        ends.append(q)
+    result = plan(scene, checker, ends[0], ends[1], preset=preset, time=args.time, seed=args.seed,
+                  record=bool(args.harvest), ground_truth=gt if verify else None, name=label)
+    print(f"{preset.name} with {label} in {scene.name}: {result.status.lower()} in "
+          f"{result.planning_seconds:.3f} s (+{result.simplify_seconds:.3f} s simplifying), "
+          f"{len(result.waypoints)} waypoints, length {result.length:.3f} rad")
+    c = result.counts
+    print(f"  checker asked: {c.states} states, {c.motions} motions ({c.motion_states} interpolated "
+          f"states, {c.invalid_motions} invalid) at {result.resolution:.4f} rad")
+    if args.harvest:
+        h = harvest(scene, result.recorder, args.harvest, exact=exact, workers=args.workers, seed=args.seed)  # type: ignore[arg-type]
+        what = f"appended to {h.appended_to} existing" if h.appended_to else "new file"
+        print(f"  harvested {h.distinct} distinct states ({h.recorded} checks; "
+              f"{h.labelled_by_ground_truth} labelled by ground truth) -> {h.path} ({what}, {h.total} in all)")
+    verified: bool | None = None
+    if verify and result.exact:
+        res = args.verify_resolution or result.resolution * DEFAULT_VERIFY_FACTOR
+        c0 = gt.n_checked
+        v = verify_path(result.waypoints, gt, res)
+        info: dict[str, object] = {"resolution_rad": res, "planning_resolution_rad": result.resolution,
+                                   "initial": v.as_dict(), "repair": None}
+        verified = v.valid
+        state = "collision-free" if v.valid else f"IN COLLISION from segment {v.first_colliding_segment}"
+        print(f"  ground truth at {res:.4f} rad ({v.states_checked} checks): {state}")
+        if args.repair and not v.valid:
+            w, rep = repair(scene, result.waypoints, gt, res, time=args.time, seed=args.seed)
+            result.waypoints = w
+            info["repair"] = rep.as_dict()
+            verified = rep.valid
+            print(f"  repair: {rep.stretches_replanned} stretches replanned with ground truth in {rep.seconds:.2f} s "
+                  f"({rep.ground_truth_checks} checks): {'collision-free' if rep.valid else 'STILL IN COLLISION'}")
+        info["valid"] = verified
+        info["ground_truth_checks"] = gt.n_checked - c0
+        result.verification = info
+    data = result.to_json()
+    data["checker"] = label
+    atomic_write_text(args.output, json.dumps(data, indent=1) + "\n")
+    print(f"wrote {args.output}")
+    if args.html and result.found:
+        from .viz import write_html
+
+        write_html(scene, result.waypoints, args.html)
+        print(f"wrote {args.html}")
+    if args.view and result.found:
+        from .viz import serve
+
+        serve(scene, result.waypoints)
+    return 0 if result.exact and verified is not False else 1
+
+
+def _register_plan(sub: argparse._SubParsersAction) -> None:
+    pl = sub.add_parser("plan", help="plan a motion in OMPL with ground truth or a learned checker")
+    pl.add_argument("--scene", required=True, help="short name or YAML file")
+    pl.add_argument("--checker", required=True, metavar="groundtruth|MODEL_FILE",
+                    help="'groundtruth' (PyBullet) or a model file from 'dcplan train'")
+    pl.add_argument("--preset", default="RRTConnect",
+                    help="planner preset: a name in planners/ (RRTConnect, RRT, PRM, PRMstar, RRTstar, "
+                         "BITstar, KPIECE1) or a YAML file in MoveIt's ompl_planning.yaml shape")
+    pl.add_argument("--start", required=True, type=_configuration_arg, metavar="Q|random",
+                    help="comma-separated radians (dof values), or 'random' (collision-free, drawn with --seed)")
+    pl.add_argument("--goal", required=True, type=_configuration_arg, metavar="Q|random", help="as --start")
+    pl.add_argument("--time", type=float, default=5.0, help="planning time limit, seconds (default 5)")
+    pl.add_argument("--seed", type=int, default=0, help="seed of OMPL's sampling and of random start/goal")
+    pl.add_argument("--threshold", type=float, default=None, help="decision threshold of a learned checker")
+    pl.add_argument("--verify", action="store_true",
+                    help="check the path densely with ground truth (start and goal must be free under it)")
+    pl.add_argument("--verify-resolution", type=float, default=None, metavar="RAD",
+                    help="verification spacing, radians (default: a quarter of the planning resolution)")
+    pl.add_argument("--repair", action="store_true",
+                    help="replan segments that collide under ground truth (implies --verify)")
+    pl.add_argument("--harvest", type=Path, default=None, metavar="FILE",
+                    help="save every state the planner checked, labelled by ground truth (appends)")
+    pl.add_argument("--workers", type=_positive_int, default=None, help="labelling processes for --harvest")
+    pl.add_argument("--html", type=Path, default=None, help="also write a static HTML replay of the path")
+    pl.add_argument("--view", action="store_true", help="show the path live in meshcat (Ctrl-C to stop)")
+    pl.add_argument("-o", "--output", type=Path, required=True, help="path file to write (JSON)")
+    pl.set_defaults(func=cmd_plan)
+
+
+EXTRA_COMMANDS.append(_register_plan)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
