@@ -33,3 +33,7 @@ class ConfigurationError(DcplanError, ValueError):
 class ModelError(DcplanError, ValueError):
     """A model file is missing, malformed, not a dcplan model, or fitted on another scene; or a
     model's hyperparameters are invalid."""
+
+
+class PlanningError(DcplanError, ValueError):
+    """A planning request is invalid (bad start or goal, bad preset) or a planner cannot run."""

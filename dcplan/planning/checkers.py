@@ -1,0 +1,242 @@
+"""OMPL validity checking backed by any checker ``check(Q: (N, dof)) -> bool[N]`` (True = collision).
+
+- :class:`CheckerValidity` answers OMPL's one-state ``isValid`` through the checker's lean
+  single-state path (``collides_one`` when it has one).
+- :class:`BatchedMotionValidator` answers ``checkMotion(s1, s2)`` by interpolating the edge at the
+  space's resolution and checking all its states in one batched ``check`` call. It visits the same
+  states as OMPL's DiscreteMotionValidator (``validSegmentCount`` segments, states i/n for
+  i = 1..n; s1 is assumed valid) and so gives the same answer. Sequential checkers (ground truth)
+  are instead walked in the discrete validator's own bisection order and stop at the first
+  collision: the same answer, without checking states the discrete validator would not.
+
+Both count what they were asked and can record every state they checked (for harvesting).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass, field
+from functools import lru_cache
+from typing import Any, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+from ompl import base as ob
+
+from .space import JointSpace, interpolate_edge
+
+
+class Checker(Protocol):
+    """The checker contract shared by ground truth and learned models."""
+
+    def check(self, q: NDArray[np.float64]) -> NDArray[np.bool_]: ...
+
+
+def is_exact(checker: Any) -> bool:
+    """Whether ``checker`` is the ground truth (its answers are labels)."""
+    from ..groundtruth import GroundTruth
+
+    return isinstance(checker, GroundTruth)
+
+
+def single_state_function(checker: Any) -> Any:
+    """A function q (dof,) -> bool (True = collision) using the checker's leanest one-state path."""
+    one = getattr(checker, "collides_one", None)
+    if one is not None:
+        return one
+    check = checker.check
+
+    def collides(q: NDArray[np.float64]) -> bool:
+        return bool(np.asarray(check(q[None, :]))[0])
+
+    return collides
+
+
+class Recorder:
+    """Every configuration checked and the checker's answer, in growing preallocated buffers."""
+
+    def __init__(self, dof: int, capacity: int = 4096) -> None:
+        self.dof = dof
+        self._q = np.empty((capacity, dof))
+        self._c = np.empty(capacity, dtype=bool)
+        self.n = 0
+
+    def _grow(self, need: int) -> None:
+        cap = len(self._q)
+        while cap < need:
+            cap *= 2
+        if cap != len(self._q):
+            q = np.empty((cap, self.dof))
+            c = np.empty(cap, dtype=bool)
+            q[: self.n] = self._q[: self.n]
+            c[: self.n] = self._c[: self.n]
+            self._q, self._c = q, c
+
+    def add(self, q: NDArray[np.float64], collides: Any) -> None:
+        q = np.asarray(q).reshape(-1, self.dof)
+        k = len(q)
+        self._grow(self.n + k)
+        self._q[self.n : self.n + k] = q
+        self._c[self.n : self.n + k] = collides
+        self.n += k
+
+    @property
+    def q(self) -> NDArray[np.float64]:
+        return self._q[: self.n].copy()
+
+    @property
+    def collides(self) -> NDArray[np.bool_]:
+        return self._c[: self.n].copy()
+
+
+@dataclass
+class CheckCounts:
+    """What OMPL asked: single states, motions, and the states checked inside motions."""
+
+    states: int = 0
+    motions: int = 0
+    motion_states: int = 0
+    invalid_motions: int = 0
+
+    def as_dict(self) -> dict[str, int]:
+        return {
+            "states": self.states,
+            "motions": self.motions,
+            "motion_states": self.motion_states,
+            "invalid_motions": self.invalid_motions,
+        }
+
+
+class CheckerValidity(ob.StateValidityChecker):
+    """OMPL state validity from a checker: valid = not in collision."""
+
+    def __init__(
+        self,
+        js: JointSpace,
+        checker: Any,
+        counts: CheckCounts | None = None,
+        recorder: Recorder | None = None,
+    ) -> None:
+        super().__init__(js.si)
+        self.dof = js.dof
+        self.checker = checker
+        self.counts = counts if counts is not None else CheckCounts()
+        self.recorder = recorder
+        self._collides = single_state_function(checker)
+
+    def isValid(self, state: Any) -> bool:  # noqa: N802 - OMPL's name
+        q = np.array(state[0 : self.dof], dtype=np.float64)
+        hit = bool(self._collides(q))
+        self.counts.states += 1
+        if self.recorder is not None:
+            self.recorder.add(q, hit)
+        return not hit
+
+
+@lru_cache(maxsize=4096)
+def bisection_order(n: int) -> tuple[int, ...]:
+    """Indices i (1..n) in the order OMPL's DiscreteMotionValidator checks states i/n.
+
+    The end state (i = n) first, then the middle of [1, n-1] and so on, breadth first.
+    """
+    order = [n] if n >= 1 else [1]
+    if n >= 2:
+        queue = deque([(1, n - 1)])
+        while queue:
+            lo, hi = queue.popleft()
+            mid = (lo + hi) // 2
+            order.append(mid)
+            if lo < mid:
+                queue.append((lo, mid - 1))
+            if hi > mid:
+                queue.append((mid + 1, hi))
+    return tuple(order)
+
+
+class BatchedMotionValidator(ob.MotionValidator):
+    """Edge checks at the space's resolution, all interpolated states in one batched call.
+
+    Args:
+        js: the joint space (its ``validSegmentCount`` fixes the number of states per edge).
+        checker: ``check(Q) -> bool[N]``.
+        sequential: walk the states one by one in the discrete validator's order and stop at the
+            first collision (the right choice for ground truth, whose batch is a loop anyway).
+            Default: sequential for ground truth, batched otherwise.
+    """
+
+    def __init__(
+        self,
+        js: JointSpace,
+        checker: Any,
+        counts: CheckCounts | None = None,
+        recorder: Recorder | None = None,
+        sequential: bool | None = None,
+    ) -> None:
+        super().__init__(js.si)
+        self.dof = js.dof
+        self.space = js.space
+        self.checker = checker
+        self.counts = counts if counts is not None else CheckCounts()
+        self.recorder = recorder
+        self.sequential = is_exact(checker) if sequential is None else bool(sequential)
+        self._check = checker.check
+        self._one = single_state_function(checker)
+
+    def edge_states(self, s1: Any, s2: Any) -> NDArray[np.float64]:
+        """The states (n, dof) this validator checks for the motion s1 -> s2."""
+        a = np.array(s1[0 : self.dof], dtype=np.float64)
+        b = np.array(s2[0 : self.dof], dtype=np.float64)
+        return interpolate_edge(a, b, self.space.validSegmentCount(s1, s2))
+
+    def checkMotion(self, s1: Any, s2: Any) -> bool:  # noqa: N802 - OMPL's name
+        q = self.edge_states(s1, s2)
+        self.counts.motions += 1
+        if self.sequential:
+            valid = True
+            for i in bisection_order(len(q)):
+                hit = bool(self._one(q[i - 1]))
+                self.counts.motion_states += 1
+                if self.recorder is not None:
+                    self.recorder.add(q[i - 1], hit)
+                if hit:
+                    valid = False
+                    break
+        else:
+            hits = np.asarray(self._check(q), dtype=bool)
+            self.counts.motion_states += len(q)
+            if self.recorder is not None:
+                self.recorder.add(q, hits)
+            valid = not bool(hits.any())
+        if not valid:
+            self.counts.invalid_motions += 1
+        return valid
+
+
+@dataclass
+class Installed:
+    """The validity checker and motion validator installed on a JointSpace, and their counters."""
+
+    validity: CheckerValidity
+    motion: BatchedMotionValidator
+    counts: CheckCounts
+    recorder: Recorder | None = field(default=None)
+
+
+def install(
+    js: JointSpace,
+    checker: Any,
+    record: bool = False,
+    sequential: bool | None = None,
+) -> Installed:
+    """Install a validity checker and a batched motion validator backed by ``checker`` on ``js.si``.
+
+    Both objects are kept referenced by ``js`` (OMPL holds them only through the binding).
+    """
+    counts = CheckCounts()
+    recorder = Recorder(js.dof) if record else None
+    validity = js.keep(CheckerValidity(js, checker, counts, recorder))
+    motion = js.keep(BatchedMotionValidator(js, checker, counts, recorder, sequential))
+    js.si.setStateValidityChecker(validity)
+    js.si.setMotionValidator(motion)
+    js.si.setup()
+    return Installed(validity, motion, counts, recorder)
