@@ -1,0 +1,268 @@
+"""What a collision check costs inside OMPL, per checker, and what it buys RRTConnect.
+
+Measured in one run on one scene (default ``paper/pareto-0``, 3 arms, 21 DoF):
+
+1. **single state**: microseconds per ``si.isValid(state)`` called through OMPL (Python ->
+   SpaceInformation -> our StateValidityChecker -> checker), for ground truth (PyBullet) and the
+   learned checkers (their lean one-state path, FK included);
+2. **motion**: microseconds per interpolated state of ``si.checkMotion(s1, s2)`` through the
+   batched motion validator, on random edges as long as RRTConnect's default range
+   (0.2 x max extent, so ~40 states per edge at the presets' resolution); beside it the model's own
+   batched cost per state on the same edge batches (``check(Q)`` called directly) and on batches of
+   5,000 (the learned-checker benchmark's setting), and the validator's overhead over each;
+   ground truth walks each edge in OMPL's bisection order and stops at the first collision;
+3. **RRTConnect**: median solve time over ``--pairs`` start/goal pairs that are free under ground
+   truth (and every checker) with a colliding straight line, per checker, with the ratio to ground
+   truth; the learned checkers' paths are verified with ground truth afterwards (not timed);
+4. **accuracy** of each learned checker on 5,000 uniform test samples.
+
+Learned models come from ``--deepcollide/--fast-deepcollide/--fastron FILE`` or are trained on
+``--train`` uniform samples and cached in ``$DCPLAN_CACHE/models`` (default ``.dcplan-cache``).
+Inference runs on ``--threads`` torch threads (default 1: OMPL is single-threaded). Results go to
+``OUT/checker_cost.json`` and ``OUT/checker_cost.md``. Timings are wall clock on a shared machine:
+read them with the load average printed beside them.
+
+    python benchmarks/checker_cost.py -o results/checker_cost
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import os
+import platform
+import statistics
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dcplan.cache import cache_dir, cached_uniform
+from dcplan.dataset import sample_uniform
+from dcplan.files import atomic_write_text
+from dcplan.groundtruth import GroundTruth
+from dcplan.planning import JointSpace, install, plan, random_query, verify_path
+from dcplan.scene import Scene, load_scene
+
+PAPER = {"L": 12, "sigma": 1.0, "beta": 1.0, "width": 256}
+FAST = {"L": 12, "sigma": 1.0, "beta": 1.0, "width": 64}
+
+
+def model_for(kind: str, settings: dict[str, Any], scene: Scene, path: str | None, n_train: int,
+              seed: int, log: Any) -> Any:
+    """A trained model: loaded from ``path``, from the cache, or trained now and cached."""
+    from dcplan.models import load_model, train_model
+
+    if path:
+        return load_model(path, scene)
+    key = hashlib.sha256(json.dumps([kind, settings, n_train, seed], sort_keys=True).encode()).hexdigest()[:12]
+    cached = cache_dir() / "models" / f"{scene.fingerprint}-{kind}-{key}.safetensors"
+    if cached.exists():
+        log(f"  {kind} {settings}: cached {cached}")
+        return load_model(cached, scene)
+    ds = cached_uniform(scene, n_train, seed)
+    log(f"  training {kind} {settings} on {len(ds)} samples ...")
+    t0 = time.perf_counter()
+    model = train_model(kind, scene, ds, settings)
+    log(f"  trained in {time.perf_counter() - t0:.1f} s -> {cached}")
+    cached.parent.mkdir(parents=True, exist_ok=True)
+    model.save(cached)
+    return model
+
+
+def single_state_us(scene: Scene, checker: Any, n: int, seed: int) -> float:
+    """Mean microseconds per si.isValid(state) through OMPL."""
+    js = JointSpace(scene)
+    install(js, checker)
+    q = np.random.default_rng(seed).uniform(scene.lower, scene.upper, (n, scene.dof))
+    states = [js.state(row) for row in q[: min(n, 50)]]
+    for s in states[:10]:  # warm up
+        js.si.isValid(s)
+    reps = max(1, n // len(states))
+    t0 = time.perf_counter()
+    for _ in range(reps):
+        for s in states:
+            js.si.isValid(s)
+    return (time.perf_counter() - t0) / (reps * len(states)) * 1e6
+
+
+def random_edges(scene: Scene, n: int, seed: int) -> list[tuple[np.ndarray, np.ndarray]]:
+    """``n`` edges from uniform states, 0.2 x max extent long (RRTConnect's default range), clipped."""
+    js = JointSpace(scene)
+    length = 0.2 * js.space.getMaximumExtent()
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(n):
+        a = rng.uniform(scene.lower, scene.upper)
+        d = rng.normal(size=scene.dof)
+        b = np.clip(a + d / np.linalg.norm(d) * length, scene.lower, scene.upper)
+        out.append((a, b))
+    return out
+
+
+def motion_us(scene: Scene, checker: Any, edges: list[tuple[np.ndarray, np.ndarray]]) -> dict[str, float]:
+    """Microseconds per interpolated state through the batched validator, and the direct cost."""
+    js = JointSpace(scene)
+    inst = install(js, checker)
+    pairs = [(js.state(a), js.state(b)) for a, b in edges]
+    for s1, s2 in pairs[:3]:
+        js.si.checkMotion(s1, s2)
+    inst.counts.motion_states = 0
+    t0 = time.perf_counter()
+    for s1, s2 in pairs:
+        js.si.checkMotion(s1, s2)
+    elapsed = time.perf_counter() - t0
+    states = inst.counts.motion_states
+    out = {"us_per_state": elapsed / states * 1e6, "states_per_edge": states / len(pairs),
+           "edges": len(pairs)}
+    if not inst.motion.sequential:
+        batches = [inst.motion.edge_states(s1, s2) for s1, s2 in pairs]
+        checker.check(batches[0])
+        t0 = time.perf_counter()
+        for q in batches:
+            checker.check(q)
+        direct = time.perf_counter() - t0
+        n = sum(len(q) for q in batches)
+        out["direct_same_batches_us_per_state"] = direct / n * 1e6
+        big = np.concatenate(batches)
+        big = np.resize(big, (5000, scene.dof))
+        checker.check(big)
+        t0 = time.perf_counter()
+        checker.check(big)
+        out["direct_batch5000_us_per_state"] = (time.perf_counter() - t0) / 5000 * 1e6
+        out["overhead_vs_same_batches"] = out["us_per_state"] / out["direct_same_batches_us_per_state"] - 1
+        out["overhead_vs_batch5000"] = out["us_per_state"] / out["direct_batch5000_us_per_state"] - 1
+    return out
+
+
+def accuracy(model: Any, test_q: np.ndarray, test_y: np.ndarray) -> dict[str, float]:
+    p = np.asarray(model.check(test_q), dtype=bool)
+    return {
+        "accuracy": float((p == test_y).mean()),
+        "tpr": float(p[test_y].mean()) if test_y.any() else float("nan"),
+        "tnr": float((~p[~test_y]).mean()) if (~test_y).any() else float("nan"),
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scene", default="paper/pareto-0", help="scene (default paper/pareto-0)")
+    ap.add_argument("--pairs", type=int, default=20, help="RRTConnect start/goal pairs (default 20)")
+    ap.add_argument("--time", type=float, default=30.0, help="RRTConnect time limit per query, s (default 30)")
+    ap.add_argument("--edges", type=int, default=200, help="edges for the motion measurement (default 200)")
+    ap.add_argument("--states", type=int, default=2000, help="states for the single-state measurement")
+    ap.add_argument("--train", type=int, default=30000, help="uniform training samples for models trained here")
+    ap.add_argument("--deepcollide", default=None, help="DeepCollide model file (paper setting); else trained")
+    ap.add_argument("--fast-deepcollide", default=None, help="DeepCollide model file (fast setting); else trained")
+    ap.add_argument("--fastron", default=None, help="Fastron FK model file; else trained")
+    ap.add_argument("--no-fastron", action="store_true", help="leave Fastron FK out")
+    ap.add_argument("--threads", type=int, default=1, help="torch threads for inference (default 1)")
+    ap.add_argument("--seed", type=int, default=0, help="seed of samples, edges and queries")
+    ap.add_argument("-o", "--output", type=Path, default=Path("results/checker_cost"), help="output folder")
+    args = ap.parse_args(argv)
+
+    def log(msg: str) -> None:
+        print(msg, flush=True)
+
+    scene = load_scene(args.scene)
+    gt = GroundTruth(scene)
+    log(f"scene {scene.name} ({scene.dof} DoF), load average {os.getloadavg()}")
+    checkers: dict[str, Any] = {"groundtruth": gt}
+    log("models:")
+    checkers["deepcollide"] = model_for("deepcollide", PAPER, scene, args.deepcollide, args.train, args.seed, log)
+    checkers["deepcollide-fast"] = model_for("deepcollide", FAST, scene, args.fast_deepcollide, args.train, args.seed, log)
+    if not args.no_fastron:
+        checkers["fastron"] = model_for("fastron", {}, scene, args.fastron, args.train, args.seed, log)
+    import torch
+
+    torch.set_num_threads(args.threads)
+    test = sample_uniform(scene, 5000, seed=args.seed + 1000)
+    rows: dict[str, dict[str, Any]] = {}
+    for name, c in checkers.items():
+        row: dict[str, Any] = {"checker": name}
+        if name != "groundtruth":
+            row.update(accuracy(c, test.q, test.collides))
+            row["settings"] = getattr(c, "hyperparameters", {})
+        n = args.states if name != "groundtruth" else min(args.states, 500)
+        row["single_state_us"] = single_state_us(scene, c, n, args.seed)
+        row["motion"] = motion_us(scene, c, random_edges(scene, args.edges if name != "groundtruth" else min(args.edges, 60), args.seed))
+        rows[name] = row
+        log(f"  {name}: single {row['single_state_us']:.1f} us, motion {row['motion']['us_per_state']:.2f} us/state")
+
+    log(f"RRTConnect on {args.pairs} pairs (limit {args.time} s each):")
+    rng = np.random.default_rng(args.seed)
+    learned = [c for k, c in checkers.items() if k != "groundtruth"]
+    pairs = [random_query(scene, rng, gt, *learned) for _ in range(args.pairs)]
+    for name, c in checkers.items():
+        times, solved, valid = [], 0, 0
+        for i, (a, b) in enumerate(pairs):
+            r = plan(scene, c, a, b, time=args.time, seed=args.seed + i, simplify=False, interpolate=False, name=name)
+            times.append(r.planning_seconds if r.exact else args.time)
+            solved += r.exact
+            if r.exact:
+                valid += verify_path(r.waypoints, gt, r.resolution).valid
+        rows[name]["rrtconnect"] = {
+            "median_s": statistics.median(times), "mean_s": statistics.fmean(times), "solved": solved,
+            "pairs": len(pairs), "valid_under_ground_truth": valid, "times_s": times,
+        }
+        log(f"  {name}: median {statistics.median(times):.3f} s, solved {solved}/{len(pairs)}, "
+            f"ground-truth valid {valid}")
+    g = rows["groundtruth"]
+    for row in rows.values():
+        row["single_state_ratio_to_gt"] = g["single_state_us"] / row["single_state_us"]
+        row["motion_ratio_to_gt"] = g["motion"]["us_per_state"] / row["motion"]["us_per_state"]
+        row["rrtconnect_speedup_vs_gt"] = g["rrtconnect"]["median_s"] / row["rrtconnect"]["median_s"]
+
+    meta = {
+        "scene": scene.name, "fingerprint": scene.fingerprint, "dof": scene.dof, "pairs": args.pairs,
+        "time_limit_s": args.time, "edges": args.edges, "train_samples": args.train,
+        "torch_threads": args.threads, "load_average_end": os.getloadavg(), "cpu_count": os.cpu_count(),
+        "python": sys.version.split()[0], "platform": platform.platform(),
+        "resolution_rad": JointSpace(scene).resolution,
+        "notes": "single state: si.isValid through OMPL, FK included; motion: si.checkMotion through the "
+                 "batched validator per interpolated state (ground truth: bisection order, early exit); "
+                 "RRTConnect: solve() time only (no simplification), unsolved counted at the limit",
+    }
+    args.output.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(args.output / "checker_cost.json", json.dumps({"meta": meta, "rows": rows}, indent=1) + "\n")
+    md = markdown(meta, rows)
+    atomic_write_text(args.output / "checker_cost.md", md)
+    print(md)
+    return 0
+
+
+def markdown(meta: dict[str, Any], rows: dict[str, dict[str, Any]]) -> str:
+    lines = [
+        f"# Checker cost in OMPL: {meta['scene']} ({meta['dof']} DoF)",
+        "",
+        f"Motion resolution {meta['resolution_rad']:.4f} rad; torch threads {meta['torch_threads']}; "
+        f"load average at the end {tuple(round(x, 1) for x in meta['load_average_end'])} on {meta['cpu_count']} cores.",
+        "",
+        "| checker | accuracy | TPR | TNR | single state (us, via OMPL) | motion (us / interpolated state) "
+        "| model alone, same batches (us/state) | model alone, batch 5000 (us/state) | validator overhead "
+        f"| RRTConnect median (s, {meta['pairs']} pairs) | solved | GT-valid | speed-up vs GT |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for name, r in rows.items():
+        m = r["motion"]
+        acc = (f"{100 * r['accuracy']:.1f} %", f"{100 * r['tpr']:.1f} %", f"{100 * r['tnr']:.1f} %") if "accuracy" in r else ("exact",) * 3
+        same = f"{m['direct_same_batches_us_per_state']:.2f}" if "direct_same_batches_us_per_state" in m else "-"
+        big = f"{m['direct_batch5000_us_per_state']:.2f}" if "direct_batch5000_us_per_state" in m else "-"
+        ov = (f"{100 * m['overhead_vs_same_batches']:+.0f} % (vs 5000: {100 * m['overhead_vs_batch5000']:+.0f} %)"
+              if "overhead_vs_same_batches" in m else "-")
+        rc = r["rrtconnect"]
+        lines.append(
+            f"| {name} | {acc[0]} | {acc[1]} | {acc[2]} | {r['single_state_us']:.1f} | {m['us_per_state']:.2f} "
+            f"({m['states_per_edge']:.0f} states/edge) | {same} | {big} | {ov} | {rc['median_s']:.3f} | "
+            f"{rc['solved']}/{rc['pairs']} | {rc['valid_under_ground_truth']}/{rc['solved']} | "
+            f"{r['rrtconnect_speedup_vs_gt']:.1f}x |"
+        )
+    lines += ["", meta["notes"] + ".", ""]
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
