@@ -292,7 +292,8 @@ def _register_plan(sub: argparse._SubParsersAction) -> None:
                     help="planner preset: a name in planners/ (RRTConnect, RRT, PRM, PRMstar, RRTstar, "
                          "BITstar, KPIECE1) or a YAML file in MoveIt's ompl_planning.yaml shape")
     pl.add_argument("--start", required=True, type=_configuration_arg, metavar="Q|random",
-                    help="comma-separated radians (dof values), or 'random' (collision-free, drawn with --seed)")
+                    help="comma-separated radians (dof values), or 'random' (collision-free, drawn with --seed); "
+                         "write --start=-0.5,... when the first value is negative")
     pl.add_argument("--goal", required=True, type=_configuration_arg, metavar="Q|random", help="as --start")
     pl.add_argument("--time", type=float, default=5.0, help="planning time limit, seconds (default 5)")
     pl.add_argument("--seed", type=int, default=0, help="seed of OMPL's sampling and of random start/goal")

@@ -276,6 +276,9 @@ def load_preset(name_or_path: str | Path | Preset = DEFAULT_PRESET) -> Preset:
             raise PlanningError(f"{p}: holds {len(presets)} presets ({', '.join(presets)}); pick one as {p}:NAME")
         return next(iter(presets.values()))
     presets = available_presets()
+    folded = {k.lower(): k for k in presets}
+    if text not in presets and text.lower() in folded:
+        text = folded[text.lower()]
     if text not in presets:
         raise PlanningError(f"unknown preset {text!r}; shipped presets: {', '.join(presets)} (or give a YAML file)")
     return presets[text]
