@@ -167,6 +167,112 @@ def build_parser() -> argparse.ArgumentParser:
 EXTRA_COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = []
 
 
+# --------------------------------------------------------------------------- sweep, report
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from .sweep import load_spec, run_sweep
+
+    spec = load_spec(args.spec, args.profile)
+    n = len(spec.tasks())
+    print(f"sweep {spec.name} ({spec.profile}): {n} tasks on {len(spec.scenes)} scenes -> {args.output}", flush=True)
+    rows = run_sweep(spec, args.output, executor=args.executor, address=args.address)
+    print(f"{len(rows)} of {n} rows in {args.output}/rows.jsonl; next: dcplan report {args.output}")
+    return 0
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    from .sweep.report import make_report
+
+    path = make_report(args.dir)
+    print(f"wrote {path} (and its figures beside it)")
+    return 0
+
+
+def _register_sweep(sub: argparse._SubParsersAction) -> None:
+    sw = sub.add_parser("sweep", help="run a sweep spec (benchmarks/sweeps/*.yaml) locally or on Ray")
+    sw.add_argument("spec", type=Path, metavar="SPEC", help="sweep spec file (YAML)")
+    sw.add_argument("--profile", default="quick", help="profile in the spec (quick or full)")
+    sw.add_argument("--executor", choices=["local", "ray"], default="local",
+                    help="local process pool (default) or Ray (pip install 'dcplan[ray]')")
+    sw.add_argument("--address", default=None, help="Ray cluster address (default: start a local Ray instance)")
+    sw.add_argument("-o", "--output", type=Path, required=True, help="folder for sweep.json and rows.jsonl (resumable)")
+    sw.set_defaults(func=cmd_sweep)
+    rp = sub.add_parser("report", help="draw a sweep's figures and write DIR/REPORT.md")
+    rp.add_argument("dir", type=Path, metavar="DIR", help="a sweep output folder")
+    rp.set_defaults(func=cmd_report)
+
+
+EXTRA_COMMANDS.append(_register_sweep)
+
+
+# --------------------------------------------------------------------------- view
+
+
+def _view_positive_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
+    if not v > 0 or v == float("inf"):
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
+    return v
+
+
+def cmd_view(args: argparse.Namespace) -> int:
+    from . import viz
+    from .pathfile import read_path
+    from .scene import load_scene
+
+    if args.html is not None and args.zmq_url is not None:
+        raise DcplanError("--zmq-url is for the live viewer; leave it out with --html (the file needs no server)")
+    path_file = read_path(args.path) if args.path is not None else None
+    name = args.scene if args.scene is not None else (path_file.scene if path_file is not None else None)
+    if name is None:
+        raise DcplanError("view: give --scene NAME_OR_FILE" + (f" ({args.path} names no scene)" if args.path else ""))
+    scene = load_scene(name)
+    waypoints = path_file.check(scene) if path_file is not None else None
+    options = {"step": args.step, "fps": args.fps, "trace": args.trace, "collisions": args.collisions}
+    if args.html is not None:
+        drawing = viz.write_html(scene, waypoints, args.html, **options)
+        what = "a still picture"
+        if drawing.animated:
+            hit = len(drawing.colliding_frames)
+            what = (f"{len(drawing.frames)} frames ({drawing.duration:.1f} s), "
+                    + (f"{hit} in collision under ground truth (red)" if hit else "none in collision"))
+        print(f"wrote {args.html}: {scene.name}, {what}")
+        if args.open:
+            viz.open_file(args.html)
+        return 0
+    viz.serve(scene, waypoints, zmq_url=args.zmq_url, open_browser=args.open,
+              log=lambda line: print(line, flush=True), **options)
+    return 0
+
+
+def _register_view(sub: argparse._SubParsersAction) -> None:
+    v = sub.add_parser("view", help="show a scene and a path in meshcat: live (until Ctrl-C) or as one HTML file")
+    v.add_argument("--scene", default=None, metavar="NAME_OR_FILE",
+                   help="short name (demo, paper/pareto-0) or YAML file (default: the scene the path file names)")
+    v.add_argument("--path", type=Path, default=None, metavar="PATH.json",
+                   help="path file: a JSON list of configurations, or an object with 'waypoints' (radians)")
+    v.add_argument("--html", type=Path, default=None, metavar="OUT.html",
+                   help="write one self-contained HTML file (works offline) and exit, instead of serving live")
+    v.add_argument("--open", action="store_true", help="open the page in the default browser")
+    v.add_argument("--zmq-url", default=None, metavar="URL",
+                   help="attach to a running meshcat server (e.g. tcp://127.0.0.1:6000) instead of starting one")
+    v.add_argument("--step", type=_view_positive_float, default=0.02, metavar="RAD",
+                   help="largest joint move between two animation frames, radians (default 0.02)")
+    v.add_argument("--fps", type=_view_positive_float, default=30.0, help="animation frames per second (default 30)")
+    v.add_argument("--trace", action=argparse.BooleanOptionalAction, default=True,
+                   help="draw each arm's flange trace along the path (default: on)")
+    v.add_argument("--collisions", action=argparse.BooleanOptionalAction, default=True,
+                   help="check every frame with ground truth and draw colliding links red (default: on)")
+    v.set_defaults(func=cmd_view)
+
+
+EXTRA_COMMANDS.append(_register_view)
+
+
 # --------------------------------------------------------------------------- plan
 
 

@@ -27,12 +27,13 @@ import contextlib
 import io
 import json
 import signal
+import subprocess
 import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Self
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -53,7 +54,7 @@ FLOOR_COLOR = 0xC9CCD1
 BACKGROUND_RGB = (0.96, 0.97, 0.98)  # uniform background, top and bottom of meshcat's gradient
 FLOOR_THICKNESS = 0.01  # metres; the slab's top face lies just below z = 0
 FLOOR_GAP = 0.01  # metres between z = 0 (meshcat's grid) and the slab's top face
-FLOOR_MARGIN = 1.5
+FLOOR_MARGIN = 1.2
 GRID_SPACING = 0.5  # metres between the floor's grid lines (lines on whole multiples, world frame)
 GRID_COLOR = 0x9A9EA6  # metres around the arm bases and obstacles (an iiwa reaches about 1.3 m)
 ROOT = ("meshcat", "dcplan")
@@ -114,6 +115,15 @@ class Drawing:
 # --------------------------------------------------------------------------- states
 
 
+def _load_meshcat() -> None:
+    """Import meshcat once, without the DeprecationWarning its server module raises on import."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)
+        import meshcat  # noqa: F401
+
+
 def interpolate(
     waypoints: ArrayLike, step: float = 0.02, max_frames: int = 6000
 ) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
@@ -166,21 +176,24 @@ def link_collisions(scene: Scene, frames: NDArray[np.float64]) -> NDArray[np.boo
 
 
 def _quiet_pybullet_import() -> None:
-    """Import pybullet without its build-time banner on fd 1 (the user's terminal)."""
+    """Import pybullet without its build-time banner on the user's terminal (fds 1 and 2)."""
     import os
     import sys
 
     if "pybullet" in sys.modules:
         return
     sys.stdout.flush()
-    saved = os.dup(1)
+    sys.stderr.flush()
+    saved = [os.dup(1), os.dup(2)]
     try:
         with open(os.devnull, "w") as devnull:
             os.dup2(devnull.fileno(), 1)
+            os.dup2(devnull.fileno(), 2)
             import pybullet  # noqa: F401
     finally:
-        os.dup2(saved, 1)
-        os.close(saved)
+        for fd, copy in zip((1, 2), saved):
+            os.dup2(copy, fd)
+            os.close(copy)
 
 
 def _quat_xyzw(r: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -223,7 +236,7 @@ def _mix(color: int, other: int, t: float) -> int:
     out = 0
     for shift in (16, 8, 0):
         a, b = (color >> shift) & 0xFF, (other >> shift) & 0xFF
-        out |= int(round(a + t * (b - a))) << shift
+        out |= round(a + t * (b - a)) << shift
     return out
 
 
@@ -310,7 +323,7 @@ def _camera(rec: _Recorder, scene: Scene) -> None:
     lo, hi = _bounds(scene)
     centre = np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, 0.45])
     radius = 0.5 * float(np.linalg.norm(hi - lo)) + 1.0
-    distance = max(2.2, 0.95 * radius / np.tan(np.radians(75 / 2)))
+    distance = max(2.2, 0.8 * radius / np.tan(np.radians(75 / 2)))
     direction = np.array([0.78, -1.0, 0.72])
     offset = distance * direction / np.linalg.norm(direction)
     rec.set_transform(rec.path("Cameras", "default", root=()), homogeneous(np.eye(3), centre))
@@ -347,6 +360,7 @@ def draw(
     Raises:
         ConfigurationError: waypoints of the wrong shape or outside the joint limits.
     """
+    _load_meshcat()
     import meshcat.animation as ma
     import meshcat.geometry as g
 
@@ -454,9 +468,10 @@ def html(drawing: Drawing) -> str:
     as base64 msgpack, replayed synchronously on load; no server or network is used. The page
     sets ``window.dcplan`` (see :meth:`Drawing.info`, plus ``ready: true``) once the scene is in.
     """
-    import meshcat.servers.zmqserver as zs
+    _load_meshcat()
+    import meshcat
 
-    script = Path(zs.VIEWER_ROOT, "main.min.js").read_text(encoding="utf-8").replace("</script", "<\\/script")
+    script = Path(meshcat.__file__).parent.joinpath("viewer", "dist", "main.min.js").read_text(encoding="utf-8").replace("</script", "<\\/script")
     info = dict(drawing.info(), ready=True)
     n_hit = len(drawing.colliding_frames)
     legend = f"{_escape(drawing.scene.name)} &middot; {len(drawing.scene.arms)} arms &middot; " \
@@ -553,6 +568,7 @@ class Viewer:
     """
 
     def __init__(self, zmq_url: str | None = None) -> None:
+        _load_meshcat()
         import meshcat
 
         if zmq_url is not None:
@@ -595,7 +611,7 @@ class Viewer:
             proc.terminate()
             try:
                 proc.wait(timeout_s)
-            except Exception:
+            except subprocess.TimeoutExpired:
                 proc.kill()
                 proc.wait(timeout_s)
         if proc is not None:
@@ -603,7 +619,7 @@ class Viewer:
                 with contextlib.suppress(Exception):
                     stream.close()  # type: ignore[union-attr]
 
-    def __enter__(self) -> "Viewer":
+    def __enter__(self) -> Self:
         return self
 
     def __exit__(self, *exc: object) -> None:
@@ -643,17 +659,17 @@ def serve(
     ``log``) the URL to open; on exit stops the server it started. ``options`` go to :func:`draw`
     (ignored when a ready ``drawing`` is given). Raises DcplanError if the server dies.
     """
-    if drawing is None:
-        drawing = draw(scene, waypoints, **options)
     with _sigterm_as_interrupt(), Viewer(zmq_url) as viewer:
+        if drawing is None:
+            drawing = draw(scene, waypoints, **options)
         viewer.show(drawing)
-        where = f"meshcat server pid {viewer.server_pid}" if viewer.owns_server else f"attached to {viewer.zmq_url}"
-        log(f"viewing {scene.name} at {viewer.url}  ({where}, zmq {viewer.zmq_url}); Ctrl-C to stop")
-        if open_browser:
-            import webbrowser
+        try:  # from here on, Ctrl-C (or SIGTERM) is the normal way out
+            where = f"meshcat server pid {viewer.server_pid}" if viewer.owns_server else f"attached to {viewer.zmq_url}"
+            log(f"viewing {scene.name} at {viewer.url}  ({where}, zmq {viewer.zmq_url}); Ctrl-C to stop")
+            if open_browser:
+                import webbrowser
 
-            webbrowser.open(viewer.url, new=2)
-        try:
+                webbrowser.open(viewer.url, new=2)
             while True:
                 proc = viewer.server_proc
                 if proc is not None and proc.poll() is not None:
