@@ -238,12 +238,17 @@ def markdown(meta: dict[str, Any], rows: dict[str, dict[str, Any]]) -> str:
     lines = [
         f"# Checker cost in OMPL: {meta['scene']} ({meta['dof']} DoF)",
         "",
-        f"Motion resolution {meta['resolution_rad']:.4f} rad; torch threads {meta['torch_threads']}; "
-        f"load average at the end {tuple(round(x, 1) for x in meta['load_average_end'])} on {meta['cpu_count']} cores.",
+        (
+            f"Motion resolution {meta['resolution_rad']:.4f} rad; torch threads {meta['torch_threads']}; "
+            f"load average at the end {tuple(round(x, 1) for x in meta['load_average_end'])} "
+            f"on {meta['cpu_count']} cores."
+        ),
         "",
-        "| checker | accuracy | TPR | TNR | single state (us, via OMPL) | motion (us / interpolated state) "
-        "| model alone, same batches (us/state) | model alone, batch 5000 (us/state) | validator overhead "
-        f"| RRTConnect median (s, {meta['pairs']} pairs) | solved | GT-valid | speed-up vs GT |",
+        (
+            "| checker | accuracy | TPR | TNR | single state (us, via OMPL) | motion (us / interpolated state) "
+            "| model alone, same batches (us/state) | model alone, batch 5000 (us/state) | validator overhead "
+            f"| RRTConnect median (s, {meta['pairs']} pairs) | solved | GT-valid | speed-up vs GT |"
+        ),
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name, r in rows.items():

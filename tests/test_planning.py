@@ -263,7 +263,7 @@ def test_cli_plan_writes_path_file(tmp_path, capsys, demo_scene):
 )
 def test_cli_plan_errors(tmp_path, extra, message):
     args = ["plan", "--scene", "demo", "--checker", "groundtruth", *extra, "-o", str(tmp_path / "p.json")]
-    r = subprocess.run([sys.executable, "-m", "dcplan.cli", *args], capture_output=True, text=True)
+    r = subprocess.run([sys.executable, "-m", "dcplan.cli", *args], capture_output=True, text=True, check=False)
     assert r.returncode == 2
     assert r.stderr.strip().splitlines()[-1].startswith(message), r.stderr
     assert "Traceback" not in r.stderr and not (tmp_path / "p.json").exists()

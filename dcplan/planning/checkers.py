@@ -124,7 +124,7 @@ class CheckerValidity(ob.StateValidityChecker):
         self.recorder = recorder
         self._collides = single_state_function(checker)
 
-    def isValid(self, state: Any) -> bool:  # noqa: N802 - OMPL's name
+    def isValid(self, state: Any) -> bool:
         q = np.array(state[0 : self.dof], dtype=np.float64)
         hit = bool(self._collides(q))
         self.counts.states += 1
@@ -188,7 +188,7 @@ class BatchedMotionValidator(ob.MotionValidator):
         b = np.array(s2[0 : self.dof], dtype=np.float64)
         return interpolate_edge(a, b, self.space.validSegmentCount(s1, s2))
 
-    def checkMotion(self, s1: Any, s2: Any) -> bool:  # noqa: N802 - OMPL's name
+    def checkMotion(self, s1: Any, s2: Any) -> bool:
         q = self.edge_states(s1, s2)
         self.counts.motions += 1
         if self.sequential:

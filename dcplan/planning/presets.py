@@ -39,12 +39,12 @@ def _bool(v: Any) -> bool:
         return bool(v)
     if isinstance(v, str) and v.strip().lower() in ("0", "1", "true", "false"):
         return v.strip().lower() in ("1", "true")
-    raise ValueError("expected a boolean (true/false or 0/1)")
+    raise TypeError("expected a boolean (true/false or 0/1)")
 
 
 def _int(v: Any) -> int:
     if isinstance(v, bool):
-        raise ValueError("expected an integer")
+        raise TypeError("expected an integer")
     f = float(v)
     if f != int(f):
         raise ValueError("expected an integer")
@@ -53,7 +53,7 @@ def _int(v: Any) -> int:
 
 def _float(v: Any) -> float:
     if isinstance(v, bool):
-        raise ValueError("expected a number")
+        raise TypeError("expected a number")
     return float(v)
 
 
