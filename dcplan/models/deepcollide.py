@@ -1,0 +1,353 @@
+"""DeepCollide: the paper's network on FK features (facts section 5), trained on CPU.
+
+Network, for FK features x (N, D) metres:
+
+- encoding: sin(k sigma x), cos(k sigma x) for k = 1..L (linear multiples, raw x not included)
+  -> E = 2 L D values;
+- block 1: Linear(E, W), BN, ReLU, then twice Linear(W, W), BN, ReLU;
+- skip: concatenate the encoding with block 1's output;
+- block 2: Linear(E + W, W), BN, ReLU; Linear(W, W), BN, ReLU; Linear(W, 1); BatchNorm1d(1).
+
+Targets +1 (collision) / -1 (free), L1 loss with the collision term weighted by ``beta``; Adam
+with a cosine learning rate from ``lr`` to ``lr_min`` over ``epochs`` epochs; 95 / 5 fit /
+validation split; the epoch with the lowest validation loss is kept; training stops after
+``patience`` epochs without improvement. W (``width``) is 256 in the paper.
+
+Inference folds every BatchNorm into the Linear before it (float32), so the batched path is five
+GEMMs plus the encoding, and the single-state path reuses preallocated buffers (no autograd: the
+folded tensors never require grad).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch
+from numpy.typing import NDArray
+from torch import nn
+
+from ..errors import ModelError
+from .base import CollisionModel, require_tensors
+
+CHUNK = 8192  # configurations per inference chunk (bounds memory)
+
+
+@dataclass
+class DeepCollideHyperparameters:
+    """DeepCollide settings; defaults are the paper's recommended setting (L=12, beta=1, sigma=1)."""
+
+    L: int = 12  # encoding frequencies k = 1..L
+    sigma: float = 1.0  # frequency step, 1/m
+    beta: float = 1.0  # weight of the collision samples' loss term
+    width: int = 256  # hidden layer width (paper: 256)
+    epochs: int = 50  # maximum number of epochs (cosine period)
+    batch_size: int = 512
+    lr: float = 1e-3
+    lr_min: float = 1e-7
+    weight_decay: float = 0.0
+    validation_fraction: float = 0.05
+    patience: int = 10  # epochs without a better validation loss before stopping (0: never)
+    threads: int = 0  # torch threads while training (0: all cores)
+    seed: int = 0
+
+    def validate(self, owner: str) -> None:
+        checks = [
+            ("L", self.L >= 1, "an integer >= 1"),
+            ("sigma", self.sigma > 0, "a number > 0"),
+            ("beta", self.beta > 0, "a number > 0"),
+            ("width", self.width >= 1, "an integer >= 1"),
+            ("epochs", self.epochs >= 1, "an integer >= 1"),
+            ("batch_size", self.batch_size >= 2, "an integer >= 2"),
+            ("lr", self.lr > 0, "a number > 0"),
+            ("lr_min", 0 <= self.lr_min <= self.lr, "a number in [0, lr]"),
+            ("weight_decay", self.weight_decay >= 0, "a number >= 0"),
+            ("validation_fraction", 0 < self.validation_fraction < 1, "a number in (0, 1)"),
+            ("patience", self.patience >= 0, "an integer >= 0"),
+            ("threads", self.threads >= 0, "an integer >= 0"),
+        ]
+        for name, ok, expected in checks:
+            if not ok:
+                raise ModelError(f"{owner} hyperparameter {name}: expected {expected}, got {getattr(self, name)!r}")
+
+
+class DeepCollideNet(nn.Module):
+    """The trainable network (features (N, D) float32 -> scores (N,))."""
+
+    def __init__(self, n_features: int, L: int, sigma: float, width: int) -> None:
+        super().__init__()
+        self.register_buffer("freq", sigma * torch.arange(1, L + 1, dtype=torch.float32))
+        e = 2 * L * n_features
+        self.n_encoding = e
+
+        def layer(n_in: int, n_out: int) -> list[nn.Module]:
+            return [nn.Linear(n_in, n_out), nn.BatchNorm1d(n_out), nn.ReLU()]
+
+        self.block1 = nn.Sequential(*layer(e, width), *layer(width, width), *layer(width, width))
+        self.block2 = nn.Sequential(
+            *layer(e + width, width), *layer(width, width), nn.Linear(width, 1), nn.BatchNorm1d(1)
+        )
+
+    def encode(self, x: torch.Tensor) -> torch.Tensor:
+        """Encoding (N, 2 L D): [sin(k sigma x) for k, d] then [cos(...)]."""
+        a = (x[:, None, :] * self.freq[None, :, None]).reshape(len(x), -1)
+        return torch.cat([torch.sin(a), torch.cos(a)], dim=1)
+
+    def forward_encoded(self, enc: torch.Tensor) -> torch.Tensor:
+        h = self.block1(enc)
+        return self.block2(torch.cat([enc, h], dim=1))[:, 0]
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.forward_encoded(self.encode(x))
+
+
+def _fold(linear: nn.Linear, bn: nn.BatchNorm1d) -> tuple[torch.Tensor, torch.Tensor]:
+    """(W^T (in, out), b (out,)) of ``bn(linear(x))`` in eval mode, float32, no grad."""
+    with torch.no_grad():
+        scale = bn.weight / torch.sqrt(bn.running_var + bn.eps)
+        w = (linear.weight * scale[:, None]).t().contiguous()
+        b = (linear.bias - bn.running_mean) * scale + bn.bias
+    return w.detach().float().contiguous(), b.detach().float().contiguous()
+
+
+class _Folded:
+    """Inference-time network: BatchNorm folded into the Linear layers, float32 plain tensors.
+
+    The first Linear of block 1 and the encoding part of block 2's first Linear share one GEMM.
+    """
+
+    def __init__(self, net: DeepCollideNet) -> None:
+        b1, b2 = net.block1, net.block2
+        e = net.n_encoding
+        w1, c1 = _fold(b1[0], b1[1])
+        w2, c2 = _fold(b1[3], b1[4])
+        w3, c3 = _fold(b1[6], b1[7])
+        w4, c4 = _fold(b2[0], b2[1])
+        w5, c5 = _fold(b2[3], b2[4])
+        w6, c6 = _fold(b2[6], b2[7])
+        width = w1.shape[1]
+        self.width = width
+        self.freq = net.freq.detach().clone()
+        self.L = len(self.freq)
+        # enc @ [w1 | w4_enc] in one GEMM.
+        self.w_enc = torch.cat([w1, w4[:e]], dim=1).contiguous()  # (E, 2W)
+        self.c_enc = torch.cat([c1, torch.zeros_like(c4)]).contiguous()
+        self.w2, self.c2, self.w3, self.c3 = w2, c2, w3, c3
+        self.w4h, self.c4 = w4[e:].contiguous(), c4  # (W, W)
+        self.w5, self.c5 = w5, c5
+        self.w6, self.c6 = w6[:, 0].contiguous(), float(c6[0])  # (W,)
+        self.n_features = e // (2 * self.L)
+        self._one: dict[str, torch.Tensor] | None = None
+
+    def encode_into(self, x: torch.Tensor, out: torch.Tensor) -> None:
+        """Write the encoding of x (n, D) into out (n, 2 L D)."""
+        n = len(x)
+        half = self.L * self.n_features
+        a = out[:, half:].view(n, self.L, self.n_features)
+        torch.mul(x[:, None, :], self.freq[None, :, None], out=a)
+        torch.sin(a, out=out[:, :half].view(n, self.L, self.n_features))
+        torch.cos_(a)
+
+    def run(self, x: torch.Tensor) -> torch.Tensor:
+        """Scores (n,) for features x (n, D) float32."""
+        n = len(x)
+        enc = torch.empty((n, 2 * self.L * self.n_features), dtype=torch.float32)
+        self.encode_into(x, enc)
+        z = torch.addmm(self.c_enc, enc, self.w_enc)  # (n, 2W)
+        del enc
+        w = self.width
+        h = torch.relu_(z[:, :w])
+        h = torch.relu_(torch.addmm(self.c2, h, self.w2))
+        h = torch.relu_(torch.addmm(self.c3, h, self.w3))
+        g = z[:, w:]
+        g.add_(self.c4).addmm_(h, self.w4h).relu_()
+        g = torch.relu_(torch.addmm(self.c5, g, self.w5))
+        return torch.mv(g, self.w6).add_(self.c6)
+
+    def run_one(self, x: NDArray[np.float64]) -> float:
+        """Score of one feature vector (D,) float64, through preallocated buffers."""
+        b = self._one
+        if b is None:
+            w, e = self.width, 2 * self.L * self.n_features
+            b = self._one = {
+                "x": torch.empty((1, self.n_features)),
+                "enc": torch.empty((1, e)),
+                "z": torch.empty((1, 2 * w)),
+                "h1": torch.empty((1, w)),
+                "h2": torch.empty((1, w)),
+                "o": torch.empty((1,)),
+            }
+        xb = b["x"]
+        xb.numpy()[0] = x
+        enc, z, h1, h2 = b["enc"], b["z"], b["h1"], b["h2"]
+        self.encode_into(xb, enc)
+        torch.addmm(self.c_enc, enc, self.w_enc, out=z)
+        w = self.width
+        h = z[:, :w].relu_()
+        torch.addmm(self.c2, h, self.w2, out=h1).relu_()
+        torch.addmm(self.c3, h1, self.w3, out=h2).relu_()
+        g = z[:, w:]
+        g.add_(self.c4).addmm_(h2, self.w4h).relu_()
+        torch.addmm(self.c5, g, self.w5, out=h1).relu_()
+        torch.mv(h1, self.w6, out=b["o"])
+        return float(b["o"][0]) + self.c6
+
+
+class DeepCollide(CollisionModel):
+    """The DeepCollide network on FK features (see the module docstring).
+
+    Hyperparameters: :class:`DeepCollideHyperparameters`. ``fit(dataset, progress=False)``.
+    """
+
+    kind = "deepcollide"
+    Hyperparameters = DeepCollideHyperparameters
+
+    def __init__(self, scene: Any, threshold: float = 0.0, **hyperparameters: Any) -> None:
+        super().__init__(scene, threshold=threshold, **hyperparameters)
+        self.net_: DeepCollideNet | None = None
+        self._folded: _Folded | None = None
+
+    def _new_net(self) -> DeepCollideNet:
+        hp = self.hp
+        return DeepCollideNet(self.n_features, hp.L, hp.sigma, hp.width)
+
+    # ----------------------------------------------------------------- training
+
+    def _fit(self, x: NDArray[np.float64], y: NDArray[np.bool_], dataset: Any, progress: bool = False) -> dict[str, Any]:
+        hp = self.hp
+        from ..groundtruth import default_workers
+
+        threads_before = torch.get_num_threads()
+        torch.set_num_threads(hp.threads or default_workers())
+        try:
+            return self._train(x, y, progress)
+        finally:
+            torch.set_num_threads(threads_before)
+
+    def _train(self, x: NDArray[np.float64], y: NDArray[np.bool_], progress: bool) -> dict[str, Any]:
+        hp = self.hp
+        t0 = time.perf_counter()
+        torch.manual_seed(hp.seed)
+        gen = torch.Generator().manual_seed(hp.seed)
+        perm = np.random.default_rng(hp.seed).permutation(len(x))
+        n_val = max(1, int(round(hp.validation_fraction * len(x))))
+        if len(x) - n_val < 2:
+            raise ModelError(f"deepcollide: need at least {n_val + 2} samples for a validation split, got {len(x)}")
+        val_idx, fit_idx = perm[:n_val], perm[n_val:]
+        net = self._new_net()
+        xt = torch.from_numpy(x.astype(np.float32))
+        yt = torch.from_numpy(np.where(y, 1.0, -1.0).astype(np.float32))
+        with torch.no_grad():
+            enc = net.encode(xt)  # (N, E), computed once
+        enc_fit, y_fit = enc[fit_idx], yt[fit_idx]
+        enc_val, y_val = enc[val_idx], yt[val_idx]
+        del enc
+        n_fit = len(fit_idx)
+        bs = min(hp.batch_size, n_fit)
+        steps = n_fit // bs if n_fit % bs < 2 else n_fit // bs + 1  # no batch of 1 for BatchNorm
+        opt = torch.optim.Adam(net.parameters(), lr=hp.lr, betas=(0.9, 0.999), weight_decay=hp.weight_decay)
+        total = hp.epochs * steps
+        sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=total, eta_min=hp.lr_min)
+
+        def weighted_l1(out: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+            w = torch.where(target > 0, hp.beta, 1.0)
+            return (w * (out - target).abs()).mean()
+
+        best_loss, best_epoch, best_state = math.inf, -1, None
+        history: list[dict[str, float]] = []
+        bar = None
+        if progress:
+            from tqdm import tqdm
+
+            bar = tqdm(total=hp.epochs, desc="deepcollide", unit="epoch", leave=False)
+        try:
+            for epoch in range(hp.epochs):
+                net.train()
+                order = torch.randperm(n_fit, generator=gen)
+                run_loss = 0.0
+                for s in range(steps):
+                    idx = order[s * bs : (s + 1) * bs] if s < steps - 1 else order[s * bs :]
+                    out = net.forward_encoded(enc_fit[idx])
+                    loss = weighted_l1(out, y_fit[idx])
+                    opt.zero_grad(set_to_none=True)
+                    loss.backward()
+                    opt.step()
+                    sched.step()
+                    run_loss += loss.item() * len(idx)
+                net.eval()
+                with torch.inference_mode():
+                    out_val = net.forward_encoded(enc_val)
+                    val_loss = float(weighted_l1(out_val, y_val))
+                    val_acc = float(((out_val > 0) == (y_val > 0)).float().mean())
+                rec = {"epoch": epoch + 1, "loss": run_loss / n_fit, "val_loss": val_loss, "val_accuracy": val_acc}
+                history.append(rec)
+                if val_loss < best_loss:
+                    best_loss, best_epoch = val_loss, epoch + 1
+                    best_state = {k: v.detach().clone() for k, v in net.state_dict().items()}
+                if bar is not None:
+                    bar.set_postfix(loss=f"{rec['loss']:.4f}", val_loss=f"{val_loss:.4f}", val_acc=f"{100 * val_acc:.1f}%")
+                    bar.update(1)
+                if hp.patience and epoch + 1 - best_epoch >= hp.patience:
+                    break
+        finally:
+            if bar is not None:
+                bar.close()
+        assert best_state is not None
+        net.load_state_dict(best_state)
+        net.eval()
+        self.net_ = net
+        self._folded = _Folded(net)
+        best = history[best_epoch - 1]
+        return {
+            "n_fit": n_fit,
+            "n_validation": n_val,
+            "epochs_run": len(history),
+            "best_epoch": best_epoch,
+            "best_validation_loss": best_loss,
+            "best_validation_accuracy": best["val_accuracy"],
+            "train_seconds": time.perf_counter() - t0,
+            "threads": torch.get_num_threads(),
+            "history": history,
+        }
+
+    # ----------------------------------------------------------------- inference
+
+    def _score_features(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
+        assert self._folded is not None
+        xt = torch.from_numpy(np.ascontiguousarray(x, dtype=np.float32))
+        out = np.empty(len(x), dtype=np.float64)
+        with torch.inference_mode():
+            for lo in range(0, len(x), CHUNK):
+                out[lo : lo + CHUNK] = self._folded.run(xt[lo : lo + CHUNK]).numpy()
+        return out
+
+    def _score_one(self, x: NDArray[np.float64]) -> float:
+        assert self._folded is not None
+        return self._folded.run_one(x)
+
+    # ----------------------------------------------------------------- files
+
+    def _tensors(self) -> dict[str, NDArray[Any]]:
+        assert self.net_ is not None
+        return {k: v.detach().cpu().numpy() for k, v in self.net_.state_dict().items()}
+
+    def _load_tensors(self, tensors: dict[str, NDArray[Any]], header: dict[str, Any], path: str) -> None:
+        net = self._new_net()
+        expected = {k: tuple(v.shape) for k, v in net.state_dict().items()}
+        require_tensors(tensors, expected, path)  # type: ignore[arg-type]
+        extra = sorted(set(tensors) - set(expected))
+        if extra:
+            raise ModelError(f"{path}: unexpected tensors {', '.join(extra)} for a deepcollide model")
+        state = {}
+        for k, v in tensors.items():
+            ref = net.state_dict()[k]
+            if not np.all(np.isfinite(v)) and ref.is_floating_point():
+                raise ModelError(f"{path}: model tensor {k!r} holds NaN or infinite values")
+            state[k] = torch.from_numpy(np.array(v)).to(ref.dtype)
+        net.load_state_dict(state)
+        net.eval()
+        self.net_ = net
+        self._folded = _Folded(net)
