@@ -511,7 +511,8 @@ var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
     for (var k = 0; k < text.length; k++) bytes[k] = text.charCodeAt(k);
     viewer.handle_command_bytearray(bytes);
   }}
-  viewer.gui.open();
+  viewer.gui.open();  // show the animation controls; keep the scene tree folded
+  if (viewer.scene_tree.folder) viewer.scene_tree.folder.close();
   window.dcplan = {json.dumps(info)};
 }})();
 </script>
