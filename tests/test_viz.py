@@ -426,3 +426,33 @@ def test_view_stops_its_server_on_sigterm(tmp_path):
     assert f"stopped meshcat server (pid {server_pid})" in out
     with pytest.raises(ProcessLookupError):
         os.kill(server_pid, 0)
+
+
+def test_view_attaches_to_a_running_server_and_leaves_it_running(demo_scene):
+    with viz.Viewer() as own:
+        proc = subprocess.Popen([sys.executable, "-m", "dcplan.cli", "view", "--scene", "demo", "--no-collisions",
+                                 "--zmq-url", own.zmq_url], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        try:
+            line = proc.stdout.readline()
+            assert f"viewing demo at {own.url}  (attached to {own.zmq_url}" in line, line
+            proc.send_signal(signal.SIGINT)
+            out, err = proc.communicate(timeout=30)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+        assert proc.returncode == 0 and "stopped" not in out, (out, err)
+        assert own.server_proc.poll() is None
+
+
+def test_view_html_open_hands_the_file_to_the_browser(tmp_path):
+    seen = tmp_path / "seen.txt"
+    browser = tmp_path / "browser.sh"
+    browser.write_text(f'#!/bin/sh\necho "$1" > {seen}\n')
+    browser.chmod(0o755)
+    out = tmp_path / "still.html"
+    r = subprocess.run([sys.executable, "-m", "dcplan.cli", "view", "--scene", "demo", "--html", str(out), "--open"],
+                       capture_output=True, text=True, check=False, env=dict(os.environ, BROWSER=str(browser)))
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == f"wrote {out}: demo, a still picture"
+    assert seen.read_text().strip() == out.resolve().as_uri()
