@@ -455,10 +455,29 @@ def draw(
 # --------------------------------------------------------------------------- static HTML
 
 
-def _packed(drawing: Drawing) -> list[str]:
+MESH_REF = "dcplan-mesh:"  # a mesh's text in the page is replaced by this prefix and a key
+
+
+def _packed(drawing: Drawing) -> tuple[list[str], dict[str, str]]:
+    """Base64 msgpack of each command, and the .obj texts they share, each stored once.
+
+    Every arm (and every red copy of a link) carries the same link mesh; in the page each mesh
+    text is kept once and the commands refer to it by key, which keeps a six-arm page small.
+    """
     import umsgpack
 
-    return [base64.b64encode(umsgpack.packb(c.lower())).decode("ascii") for c in drawing.commands]
+    meshes: dict[str, str] = {}
+    keys: dict[str, str] = {}
+    packed = []
+    for command in drawing.commands:
+        data = command.lower()
+        for geom in data.get("object", {}).get("geometries", []) if data["type"] == "set_object" else []:
+            if geom.get("type") == "_meshfile_geometry" and isinstance(geom.get("data"), str):
+                key = keys.setdefault(geom["data"], f"{MESH_REF}{len(keys)}")
+                meshes[key] = geom["data"]
+                geom["data"] = key
+        packed.append(base64.b64encode(umsgpack.packb(data)).decode("ascii"))
+    return packed, meshes
 
 
 def html(drawing: Drawing) -> str:
@@ -480,7 +499,9 @@ def html(drawing: Drawing) -> str:
         legend += f" &middot; {len(drawing.frames)} frames, {drawing.duration:.1f} s"
         legend += f" &middot; <span style='color:#d00'>red</span>: in collision in {n_hit} frames" if n_hit else \
                   " &middot; collision-free under ground truth"
-    commands = ",\n".join(f'"{c}"' for c in _packed(drawing))
+    packed, meshes = _packed(drawing)
+    commands = ",\n".join(f'"{c}"' for c in packed)
+    mesh_json = json.dumps(meshes).replace("</", "<\\/")
     return f"""<!DOCTYPE html>
 <html>
 <head>
@@ -502,15 +523,27 @@ def html(drawing: Drawing) -> str:
 <script>
 var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
 (function () {{
+  var meshes = {mesh_json};
   var commands = [
 {commands}
   ];
+  // While replaying, put each shared mesh text back where a command refers to it.
+  var handle = viewer.handle_command.bind(viewer);
+  viewer.handle_command = function (cmd) {{
+    if (cmd.type === "set_object" && cmd.object && cmd.object.geometries) {{
+      cmd.object.geometries.forEach(function (g) {{
+        if (typeof g.data === "string" && meshes.hasOwnProperty(g.data)) g.data = meshes[g.data];
+      }});
+    }}
+    return handle(cmd);
+  }};
   for (var i = 0; i < commands.length; i++) {{
     var text = atob(commands[i]);
     var bytes = new Uint8Array(text.length);
     for (var k = 0; k < text.length; k++) bytes[k] = text.charCodeAt(k);
     viewer.handle_command_bytearray(bytes);
   }}
+  delete viewer.handle_command;  // back to meshcat's own
   viewer.gui.open();  // show the animation controls; keep the scene tree folded
   if (viewer.scene_tree.folder) viewer.scene_tree.folder.close();
   window.dcplan = {json.dumps(info)};

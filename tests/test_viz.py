@@ -29,6 +29,7 @@ from dcplan.kinematics import Kinematics
 from dcplan.pathfile import PathFileError, load_path, parse_path
 from dcplan.scene import Scene
 from dcplan.transforms import matrix_from_quat
+from dcplan.urdf import load_chain
 
 CHROMIUM = os.environ.get("DCPLAN_CHROMIUM", "/usr/bin/chromium")
 CHROMIUM_ARGS = [
@@ -241,6 +242,11 @@ def test_html_has_no_external_references(demo_scene, tmp_path):
     text = out.read_text()
     assert "<script src" not in text and "<link" not in text and "fetch(" not in text.split("MeshCat.Viewer(")[-1]
     assert not list(tmp_path.glob(".*.tmp"))  # written atomically, nothing left beside it
+    # Each link mesh is stored once, though both arms (and red copies) use it.
+    chain = load_chain(demo_scene.robot.urdf)
+    for link in chain.links:
+        first_vertex = next(line for line in link.visual_mesh.read_text().splitlines() if line.startswith("v "))
+        assert text.count(first_vertex) == 1, link.name
 
 
 def test_viewer_stops_its_server_and_leaves_an_attached_one(demo_scene):
