@@ -386,7 +386,7 @@ def draw(
     rec.set_property(rec.path("Grid", root=()), "visible", False)  # ours covers the floor only
     _camera(rec, scene)
 
-    # Floor: a slab whose top face is just below z = 0, so meshcat's grid stays visible on it.
+    # Floor: a slab whose top face is just below z = 0, with a grid of lines at z = 0 over it.
     lo, hi = _bounds(scene)
     size = np.append(hi - lo + 2 * FLOOR_MARGIN, FLOOR_THICKNESS)
     floor = rec.path("floor")
