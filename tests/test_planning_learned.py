@@ -1,0 +1,129 @@
+"""Planning with a learned checker (a small DeepCollide on the demo scene): the batched validator
+calls the model once per edge, ``--repair`` returns a ground-truth-valid path, and a harvested file
+trains a model."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from dcplan.cli import main
+from dcplan.dataset import Dataset, concatenate
+from dcplan.groundtruth import GroundTruth
+from dcplan.models import DeepCollide, load_model
+from dcplan.planning import JointSpace, harvest, install, plan, random_query, repair, verify_path
+
+SMALL = {"L": 4, "width": 32, "epochs": 15, "patience": 0, "threads": 1, "seed": 0}
+
+
+class CountingChecker:
+    """Wraps a checker and counts its batched calls (to see one call per edge)."""
+
+    def __init__(self, inner):
+        self.inner, self.calls = inner, 0
+
+    def check(self, q):
+        self.calls += 1
+        return self.inner.check(q)
+
+
+@pytest.fixture(scope="module")
+def gt(demo_scene):
+    checker = GroundTruth(demo_scene)
+    yield checker
+    checker.close()
+
+
+@pytest.fixture(scope="module")
+def model_file(demo_scene, tmp_path_factory):
+    from dcplan.dataset import sample_uniform
+
+    ds = sample_uniform(demo_scene, 3000, seed=11, workers=1)
+    model = DeepCollide(demo_scene, **SMALL).fit(ds)
+    path = tmp_path_factory.mktemp("models") / "demo-dc.safetensors"
+    model.save(path)
+    return path
+
+
+@pytest.fixture(scope="module")
+def model(demo_scene, model_file):
+    return load_model(model_file, demo_scene)
+
+
+def test_one_model_call_per_edge(demo_scene, model):
+    counting = CountingChecker(model)
+    js = JointSpace(demo_scene)
+    inst = install(js, counting)
+    assert not inst.motion.sequential
+    rng = np.random.default_rng(0)
+    for _ in range(10):
+        a, b = rng.uniform(demo_scene.lower, demo_scene.upper, (2, demo_scene.dof))
+        js.si.checkMotion(js.state(a), js.state(b))
+    assert counting.calls == 10 and inst.counts.motions == 10
+    assert inst.counts.motion_states > 10 * 20  # long random edges: many states each
+
+
+def test_batched_validator_agrees_with_discrete_for_a_model(demo_scene, model):
+    from dcplan.planning import CheckCounts, CheckerValidity
+
+    batched, discrete = JointSpace(demo_scene), JointSpace(demo_scene)
+    install(batched, model)
+    discrete.si.setStateValidityChecker(discrete.keep(CheckerValidity(discrete, model, CheckCounts())))
+    discrete.si.setup()
+    rng = np.random.default_rng(4)
+    answers = []
+    for _ in range(40):
+        a = rng.uniform(demo_scene.lower, demo_scene.upper)
+        e = np.clip(a + rng.normal(0.0, 0.3, demo_scene.dof), demo_scene.lower, demo_scene.upper)
+        r = batched.si.checkMotion(batched.state(a), batched.state(e))
+        assert r == discrete.si.checkMotion(discrete.state(a), discrete.state(e))
+        answers.append(r)
+    assert 0 < sum(answers) < 40
+
+
+def test_learned_plan_repaired_is_ground_truth_valid(demo_scene, gt, model):
+    start, goal = random_query(demo_scene, np.random.default_rng(3), gt, model)
+    r = plan(demo_scene, model, start, goal, time=10.0, seed=0, ground_truth=gt)
+    assert r.exact and r.checker == "deepcollide"
+    res = r.resolution / 4
+    w, report = repair(demo_scene, r.waypoints, gt, res, time=5.0, seed=0)
+    assert report.valid and verify_path(w, gt, res).valid
+    np.testing.assert_array_equal(w[0], start)
+    np.testing.assert_array_equal(w[-1], goal)
+    assert np.all(w >= demo_scene.lower) and np.all(w <= demo_scene.upper)
+
+
+def test_cli_learned_repair_and_harvest_trains(demo_scene, gt, model_file, tmp_path, capsys):
+    out, harvested = tmp_path / "p.json", tmp_path / "h.npz"
+    code = main(["plan", "--scene", "demo", "--checker", str(model_file), "--start", "random", "--goal", "random",
+                 "--seed", "5", "--time", "10", "--repair", "--harvest", str(harvested), "--workers", "1",
+                 "-o", str(out)])
+    printed = capsys.readouterr().out
+    assert code == 0, printed
+    data = json.loads(out.read_text())
+    assert data["checker"].startswith("deepcollide") and data["exact"]
+    v = data["verification"]
+    assert v["valid"] and v["ground_truth_checks"] >= v["initial"]["states_checked"]
+    w = np.array(data["waypoints"])
+    assert verify_path(w, gt, v["resolution_rad"]).valid
+    np.testing.assert_array_equal(w[0], data["start"])
+    np.testing.assert_array_equal(w[-1], data["goal"])
+    ds = Dataset.load(harvested, demo_scene)
+    assert ds.source == "harvest" and len(ds) > 50
+    np.testing.assert_array_equal(ds.collides, gt.check(ds.q))  # labelled by ground truth
+    # a harvested file (mixed with uniform samples or alone) trains a model
+    from dcplan.dataset import sample_uniform
+
+    mixed = concatenate([sample_uniform(demo_scene, 300, seed=2, workers=1), ds])
+    m = DeepCollide(demo_scene, **{**SMALL, "epochs": 3}).fit(mixed)
+    assert m.fitted and m.collides(ds.q[:10]).shape == (10,)
+    assert DeepCollide(demo_scene, **{**SMALL, "epochs": 2}).fit(ds).fitted
+
+
+def test_harvest_with_learned_checker_labels_afterwards(demo_scene, gt, model, tmp_path):
+    start, goal = random_query(demo_scene, np.random.default_rng(8), gt, model)
+    r = plan(demo_scene, model, start, goal, time=5.0, seed=1, record=True)
+    h = harvest(demo_scene, r.recorder, tmp_path / "h.npz", exact=False, workers=1)
+    assert h.labelled_by_ground_truth == h.distinct > 0
