@@ -422,6 +422,205 @@ def _register_plan(sub: argparse._SubParsersAction) -> None:
 EXTRA_COMMANDS.append(_register_plan)
 
 
+# --------------------------------------------------------------------------- train, eval
+
+
+def _scene_for(data_paths: Sequence[Path], scene_arg: str | None) -> object:
+    """The scene named by --scene, or the shipped scene whose fingerprint the first dataset has."""
+    from .dataset import Dataset
+    from .scene import list_scenes, load_scene
+
+    if scene_arg:
+        return load_scene(scene_arg)
+    first = Dataset.load(data_paths[0])
+    for name in list_scenes():
+        try:
+            s = load_scene(name)
+        except DcplanError:
+            continue
+        if s.fingerprint == first.fingerprint:
+            return s
+    raise DcplanError(
+        f"{data_paths[0]}: no shipped scene has fingerprint {first.fingerprint} "
+        f"(dataset scene {first.scene or 'unnamed'!r}); pass --scene NAME_OR_FILE"
+    )
+
+
+def _parse_settings(items: Sequence[str] | None) -> dict[str, str]:
+    out: dict[str, str] = {}
+    for item in items or []:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise DcplanError(f"--set: expected KEY=VALUE, got {item!r}")
+        out[key.strip()] = value.strip()
+    return out
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    from .dataset import Dataset, concatenate
+    from .models import model_class, train_model
+
+    settings = _parse_settings(args.set)
+    cls = model_class(args.model)
+    if args.seed is not None:
+        settings["seed"] = str(args.seed)
+    scene = _scene_for(args.data, args.scene)
+    cls(scene, **settings)  # type: ignore[arg-type]  # checks the settings before the data are read
+    ds = concatenate([Dataset.load(p, scene) for p in args.data])  # type: ignore[arg-type]
+    model = train_model(args.model, scene, ds, settings, progress=not args.quiet)  # type: ignore[arg-type]
+    model.save(args.output)
+    summary = model.training_summary_
+    extra = ""
+    if args.model == "deepcollide":
+        extra = (f", best epoch {summary['best_epoch']}/{summary['epochs_run']}, "
+                 f"validation accuracy {100 * summary['best_validation_accuracy']:.1f} %")
+    else:
+        extra = f", {summary['n_support']} support points, stopped: {summary['stop_reason']}"
+    print(f"wrote {args.output}: {args.model} on {scene.name} ({len(ds)} samples), "  # type: ignore[attr-defined]
+          f"trained in {summary.get('train_seconds', float('nan')):.1f} s{extra}")
+    return 0
+
+
+def cmd_eval(args: argparse.Namespace) -> int:
+    from .dataset import Dataset
+    from .metrics import confusion, inference_timings
+    from .models import load_model, read_header
+    from .scene import load_scene
+
+    if args.scene:
+        scene = load_scene(args.scene)
+    else:
+        header = read_header(args.model)
+        name = header["scene"].get("name", "")
+        try:
+            scene = load_scene(name)
+        except DcplanError:
+            raise DcplanError(f"{args.model}: fitted on scene {name!r}, which is not a shipped scene; pass --scene") from None
+    model = load_model(args.model, scene)
+    ds = Dataset.load(args.data, scene)
+    c = confusion(model.collides(ds.q), ds.collides)
+    t = inference_timings(model, ds.q)
+    import torch
+
+    result = {
+        "model": str(args.model), "kind": model.kind, "scene": scene.name, "data": str(args.data),
+        "accuracy": c.accuracy, "tpr": c.tpr, "tnr": c.tnr, "n": c.n,
+        "tp": c.tp, "tn": c.tn, "fp": c.fp, "fn": c.fn,
+        "per_config_us": t["per_config_us"], "per_config_us_no_fk": t["per_config_us_no_fk"],
+        "fk_us": t["fk_us"], "single_us": t["single_us"], "batch": len(ds), "threads": torch.get_num_threads(),
+    }
+    if args.json:
+        print(json.dumps(result))
+        return 0
+    print(f"{model.kind} on {scene.name}, {c.n} configurations of {args.data}")
+    print(f"  accuracy  {100 * c.accuracy:.2f} %   TPR {100 * c.tpr:.2f} %   TNR {100 * c.tnr:.2f} %")
+    print(f"  inference {t['per_config_us']:.2f} us/config batched incl. FK "
+          f"({t['per_config_us_no_fk']:.2f} us without FK; batch {len(ds)}, {result['threads']} threads), "
+          f"{t['single_us']:.1f} us one at a time")
+    return 0
+
+
+def _register_models(sub: argparse._SubParsersAction) -> None:
+    tr = sub.add_parser("train", help="fit a learned collision checker (deepcollide or fastron) on datasets")
+    tr.add_argument("--data", type=Path, nargs="+", required=True, metavar="FILE",
+                    help="dataset files (.npz) of one scene; several are concatenated")
+    tr.add_argument("--scene", default=None, metavar="NAME_OR_FILE",
+                    help="scene (default: the shipped scene with the dataset's fingerprint)")
+    tr.add_argument("--model", choices=["deepcollide", "fastron"], required=True, help="model kind")
+    tr.add_argument("--set", action="append", metavar="KEY=VALUE",
+                    help="a hyperparameter, e.g. L=12, width=128, gamma=10 (repeatable)")
+    tr.add_argument("--seed", type=int, default=None, help="training seed (same as --set seed=S)")
+    tr.add_argument("--quiet", action="store_true", help="no progress bar")
+    tr.add_argument("-o", "--output", type=Path, required=True, help="model file to write (.safetensors)")
+    tr.set_defaults(func=cmd_train)
+
+    ev = sub.add_parser("eval", help="accuracy, TPR, TNR and inference time of a model on a dataset")
+    ev.add_argument("--model", type=Path, required=True, help="model file")
+    ev.add_argument("--data", type=Path, required=True, metavar="FILE", help="labelled dataset (.npz)")
+    ev.add_argument("--scene", default=None, metavar="NAME_OR_FILE",
+                    help="scene (default: the shipped scene named in the model file)")
+    ev.add_argument("--json", action="store_true", help="print one JSON object")
+    ev.set_defaults(func=cmd_eval)
+
+
+EXTRA_COMMANDS.append(_register_models)
+
+
+# --------------------------------------------------------------------------- problems, bench
+
+
+def cmd_problems(args: argparse.Namespace) -> int:
+    from .problems import make_problems
+    from .scene import load_scene
+
+    scene = load_scene(args.scene)
+    ps = make_problems(scene, args.k, seed=args.seed, solve_time=args.time, progress=True)
+    ps.save(args.output)
+    print(f"wrote {args.output}: {len(ps)} start/goal pairs for {scene.name} (GT-free, straight line colliding, "
+          f"GT RRTConnect median {np.median(ps.gt_plan_seconds):.2f} s)")
+    return 0
+
+
+def _float_list(text: str) -> list[float]:
+    try:
+        return [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from None
+
+
+def cmd_bench_plan(args: argparse.Namespace) -> int:
+    from .planbench import CheckerEntry, run_plan_benchmark
+    from .problems import load_problems
+    from .scene import load_scene
+
+    scene = load_scene(args.scene)
+    problems = load_problems(args.problems, scene)
+    entries = []
+    for spec in [c.strip() for c in args.checkers.split(",") if c.strip()]:
+        checker, _ = load_checker(spec, scene)
+        if spec.lower() in ("groundtruth", "ground-truth", "gt"):
+            entries.append(CheckerEntry("groundtruth", checker))
+            continue
+        name = f"{checker.kind}-{Path(spec).stem}"  # type: ignore[attr-defined]
+        for t in args.thresholds or [None]:
+            entries.append(CheckerEntry(name if t is None else f"{name}@{t:g}", checker, t))
+    presets = [p.strip() for p in args.presets.split(",") if p.strip()]
+    rows = run_plan_benchmark(scene, problems, entries, presets, runs=args.runs, time=args.time, out_dir=args.output,
+                              seed=args.seed, repair=not args.no_repair, repair_time=args.repair_time)
+    print((Path(args.output) / "summary.md").read_text())
+    print(f"{len(rows)} runs; wrote {args.output}/ (runs.csv, paths.jsonl, summary.md/json, ompl/*.log, *.png)")
+    return 0
+
+
+def _register_bench(sub: argparse._SubParsersAction) -> None:
+    pr = sub.add_parser("problems", help="make start/goal pairs (GT-free, straight line colliding, GT-solvable)")
+    pr.add_argument("--scene", required=True, help="short name or YAML file")
+    pr.add_argument("-k", type=_positive_int, required=True, help="number of pairs")
+    pr.add_argument("--seed", type=int, default=0, help="seed of the pair draws")
+    pr.add_argument("--time", type=float, default=30.0, help="seconds ground-truth RRTConnect gets per pair")
+    pr.add_argument("-o", "--output", type=Path, required=True, help="problem file to write (JSON)")
+    pr.set_defaults(func=cmd_problems)
+    bench = sub.add_parser("bench", help="benchmarks")
+    bsub = bench.add_subparsers(dest="bench_command", required=True, metavar="WHAT")
+    bp = bsub.add_parser("plan", help="planner success against ground truth per checker x preset")
+    bp.add_argument("--scene", required=True, help="short name or YAML file")
+    bp.add_argument("--problems", type=Path, required=True, help="problem file (dcplan problems)")
+    bp.add_argument("--checkers", default="groundtruth", help="comma-separated: groundtruth and/or model files")
+    bp.add_argument("--presets", default="RRTConnect", help="comma-separated preset names (planners/)")
+    bp.add_argument("--runs", type=_positive_int, default=1, help="runs per problem")
+    bp.add_argument("--time", type=float, default=10.0, help="planning time limit per run, seconds")
+    bp.add_argument("--repair-time", type=float, default=5.0, help="seconds per replanned stretch in repair")
+    bp.add_argument("--no-repair", action="store_true", help="verify only; do not repair invalid paths")
+    bp.add_argument("--thresholds", type=_float_list, default=None,
+                    help="decision thresholds to sweep for learned checkers (the safety knob), e.g. -0.5,0,0.5")
+    bp.add_argument("--seed", type=int, default=0, help="base seed of the runs")
+    bp.add_argument("-o", "--output", type=Path, required=True, help="output folder")
+    bp.set_defaults(func=cmd_bench_plan)
+
+
+EXTRA_COMMANDS.append(_register_bench)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)

@@ -214,7 +214,7 @@ class CollisionModel(ABC):
         from safetensors.numpy import save as st_save
 
         self._require_fitted()
-        tensors = {k: np.ascontiguousarray(v) for k, v in self._tensors().items()}
+        tensors = {k: v if v.flags.c_contiguous else np.ascontiguousarray(v) for k, v in self._tensors().items()}
         header = {
             "format": FORMAT,
             "version": VERSION,
