@@ -47,6 +47,10 @@ from dcplan.groundtruth import GroundTruth
 from dcplan.planning import JointSpace, install, plan, random_query, verify_path
 from dcplan.scene import Scene, load_scene
 
+#: Each cost measurement is repeated; the fastest pass is reported (as timeit does): on a shared
+#: machine the slower passes measure the other processes.
+REPEATS = 5
+
 PAPER = {"L": 12, "sigma": 1.0, "beta": 1.0, "width": 256}
 FAST = {"L": 12, "sigma": 1.0, "beta": 1.0, "width": 64}
 
@@ -82,11 +86,14 @@ def single_state_us(scene: Scene, checker: Any, n: int, seed: int) -> float:
     for s in states[:10]:  # warm up
         js.si.isValid(s)
     reps = max(1, n // len(states))
-    t0 = time.perf_counter()
-    for _ in range(reps):
-        for s in states:
-            js.si.isValid(s)
-    return (time.perf_counter() - t0) / (reps * len(states)) * 1e6
+    best = float("inf")
+    for _ in range(REPEATS):
+        t0 = time.perf_counter()
+        for _ in range(reps):
+            for s in states:
+                js.si.isValid(s)
+        best = min(best, (time.perf_counter() - t0) / (reps * len(states)) * 1e6)
+    return best
 
 
 def random_edges(scene: Scene, n: int, seed: int) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -110,32 +117,55 @@ def motion_us(scene: Scene, checker: Any, edges: list[tuple[np.ndarray, np.ndarr
     pairs = [(js.state(a), js.state(b)) for a, b in edges]
     for s1, s2 in pairs[:3]:
         js.si.checkMotion(s1, s2)
-    inst.counts.motion_states = 0
-    t0 = time.perf_counter()
-    for s1, s2 in pairs:
-        js.si.checkMotion(s1, s2)
-    elapsed = time.perf_counter() - t0
+    elapsed = float("inf")
+    for _ in range(REPEATS):
+        inst.counts.motion_states = 0
+        t0 = time.perf_counter()
+        for s1, s2 in pairs:
+            js.si.checkMotion(s1, s2)
+        elapsed = min(elapsed, time.perf_counter() - t0)
     states = inst.counts.motion_states
     out = {"us_per_state": elapsed / states * 1e6, "states_per_edge": states / len(pairs),
            "edges": len(pairs)}
     if not inst.motion.sequential:
         batches = [inst.motion.edge_states(s1, s2) for s1, s2 in pairs]
         checker.check(batches[0])
-        t0 = time.perf_counter()
-        for q in batches:
-            checker.check(q)
-        direct = time.perf_counter() - t0
+        direct = big_s = float("inf")
+        big = np.resize(np.concatenate(batches), (5000, scene.dof))
+        checker.check(big)
+        for _ in range(REPEATS):
+            t0 = time.perf_counter()
+            for q in batches:
+                checker.check(q)
+            direct = min(direct, time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            checker.check(big)
+            big_s = min(big_s, time.perf_counter() - t0)
         n = sum(len(q) for q in batches)
         out["direct_same_batches_us_per_state"] = direct / n * 1e6
-        big = np.concatenate(batches)
-        big = np.resize(big, (5000, scene.dof))
-        checker.check(big)
-        t0 = time.perf_counter()
-        checker.check(big)
-        out["direct_batch5000_us_per_state"] = (time.perf_counter() - t0) / 5000 * 1e6
+        out["direct_batch5000_us_per_state"] = big_s / 5000 * 1e6
         out["overhead_vs_same_batches"] = out["us_per_state"] / out["direct_same_batches_us_per_state"] - 1
         out["overhead_vs_batch5000"] = out["us_per_state"] / out["direct_batch5000_us_per_state"] - 1
     return out
+
+
+class NullChecker:
+    """Says every state is free, at no cost: what remains is the bridge's own overhead."""
+
+    def check(self, q: np.ndarray) -> np.ndarray:
+        return np.zeros(len(q), dtype=bool)
+
+    def collides_one(self, q: np.ndarray) -> bool:
+        return False
+
+
+def bridge_overhead(scene: Scene, edges: list[tuple[np.ndarray, np.ndarray]], seed: int) -> dict[str, float]:
+    """Microseconds the bridge itself adds: per isValid, per checkMotion and per interpolated state."""
+    null = NullChecker()
+    single = single_state_us(scene, null, 2000, seed)
+    m = motion_us(scene, null, edges)
+    return {"single_state_us": single, "us_per_motion": m["us_per_state"] * m["states_per_edge"],
+            "us_per_interpolated_state": m["us_per_state"], "states_per_edge": m["states_per_edge"]}
 
 
 def accuracy(model: Any, test_q: np.ndarray, test_y: np.ndarray) -> dict[str, float]:
@@ -192,6 +222,9 @@ def main(argv: list[str] | None = None) -> int:
         rows[name] = row
         log(f"  {name}: single {row['single_state_us']:.1f} us, motion {row['motion']['us_per_state']:.2f} us/state")
 
+    bridge = bridge_overhead(scene, random_edges(scene, args.edges, args.seed), args.seed)
+    log(f"  bridge alone (a checker that costs nothing): {bridge['single_state_us']:.2f} us per isValid, "
+        f"{bridge['us_per_motion']:.1f} us per checkMotion")
     log(f"RRTConnect on {args.pairs} pairs (limit {args.time} s each):")
     rng = np.random.default_rng(args.seed)
     learned = [c for k, c in checkers.items() if k != "groundtruth"]
@@ -221,8 +254,8 @@ def main(argv: list[str] | None = None) -> int:
         "time_limit_s": args.time, "edges": args.edges, "train_samples": args.train,
         "torch_threads": args.threads, "load_average_end": os.getloadavg(), "cpu_count": os.cpu_count(),
         "python": sys.version.split()[0], "platform": platform.platform(),
-        "resolution_rad": JointSpace(scene).resolution,
-        "notes": "single state: si.isValid through OMPL, FK included; motion: si.checkMotion through the "
+        "resolution_rad": JointSpace(scene).resolution, "bridge_overhead": bridge,
+        "notes": f"per-state costs: fastest of {REPEATS} passes; single state: si.isValid through OMPL, FK included; motion: si.checkMotion through the "
                  "batched validator per interpolated state (ground truth: bisection order, early exit); "
                  "RRTConnect: solve() time only (no simplification), unsolved counted at the limit",
     }
@@ -265,7 +298,18 @@ def markdown(meta: dict[str, Any], rows: dict[str, dict[str, Any]]) -> str:
             f"{rc['solved']}/{rc['pairs']} | {rc['valid_under_ground_truth']}/{rc['solved']} | "
             f"{r['rrtconnect_speedup_vs_gt']:.1f}x |"
         )
-    lines += ["", meta["notes"] + ".", ""]
+    b = meta["bridge_overhead"]
+    lines += [
+        "",
+        (
+            f"Bridge alone (a checker that answers 'free' at no cost): {b['single_state_us']:.2f} us per "
+            f"isValid, {b['us_per_motion']:.1f} us per checkMotion of {b['states_per_edge']:.0f} states "
+            f"({b['us_per_interpolated_state']:.2f} us per interpolated state)."
+        ),
+        "",
+        meta["notes"] + ".",
+        "",
+    ]
     return "\n".join(lines)
 
 
