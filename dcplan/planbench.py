@@ -1,0 +1,340 @@
+"""The planning benchmark: every checker x preset x problem x run, verified against ground truth.
+
+For each run it records whether the planner found an exact path, whether that path is collision-
+free under dense ground-truth verification, whether repair made it so, the planning / verification
+/ repair seconds, the path length, the checker's state and motion counts and the ground-truth
+checks spent. Outputs, in the folder given:
+
+- ``runs.csv``: one row per run; ``paths.jsonl``: the final path of every run with its verdict;
+- ``ompl/<checker>.log``: an OMPL benchmark log per checker, planners named ``checker/preset``,
+  which OMPL's ``ompl_benchmark_statistics`` turns into the SQLite database Planner Arena reads;
+- ``summary.md`` / ``summary.json``: success rate, median times, invalid-path rate per checker and
+  preset; ``success.png`` / ``times.png``: success bars and total-time box plots.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import platform
+import socket
+import time as _time
+from collections import defaultdict
+from dataclasses import dataclass
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .errors import PlanningError
+from .files import atomic_write_text
+from .groundtruth import GroundTruth
+from .problems import ProblemSet
+from .scene import Scene
+
+FIELDS = [
+    "checker", "preset", "problem", "run", "seed", "threshold", "status", "found", "gt_valid",
+    "repaired", "success", "plan_s", "verify_s", "repair_s", "total_s", "length_rad",
+    "states", "motions", "motion_states", "gt_checks_verify", "gt_checks_repair", "gt_checks_plan",
+    "waypoints",
+]
+STATUSES = ["exact solution", "approximate solution", "timeout", "start or goal invalid", "crash"]
+
+
+@dataclass
+class CheckerEntry:
+    """A checker under test: ``name`` for reports, the object, and (learned) its threshold."""
+
+    name: str
+    checker: Any
+    threshold: float | None = None
+
+    def activate(self) -> None:
+        if self.threshold is not None:
+            self.checker.threshold = self.threshold
+
+
+def _median(values: list[float]) -> float:
+    return float(np.median(values)) if values else math.nan
+
+
+def run_plan_benchmark(
+    scene: Scene,
+    problems: ProblemSet,
+    checkers: list[CheckerEntry],
+    presets: list[str],
+    runs: int = 1,
+    time: float = 10.0,
+    out_dir: str | Path | None = None,
+    seed: int = 0,
+    repair: bool = True,
+    repair_time: float = 5.0,
+    verify_factor: float | None = None,
+    progress: bool = True,
+) -> list[dict[str, Any]]:
+    """Run the benchmark and (with ``out_dir``) write every output; return the run rows."""
+    from .planning import DEFAULT_VERIFY_FACTOR, JointSpace, load_preset, plan, repair as repair_path
+    from .planning import set_ompl_log_level, verify_path
+
+    set_ompl_log_level("error")
+    factor = DEFAULT_VERIFY_FACTOR if verify_factor is None else verify_factor
+    preset_objs = [load_preset(p) for p in presets]
+    gt = GroundTruth(scene)
+    rows: list[dict[str, Any]] = []
+    paths: list[dict[str, Any]] = []
+    total = len(checkers) * len(preset_objs) * len(problems) * runs
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=total, unit="run", desc=f"bench {scene.name}")
+    t_start = _time.perf_counter()
+    started = datetime.now(timezone.utc)
+    for entry in checkers:
+        entry.activate()
+        exact_checker = entry.checker is gt or isinstance(entry.checker, GroundTruth)
+        for preset in preset_objs:
+            resolution = JointSpace(scene, preset.segment_fraction).resolution * factor
+            for k in range(len(problems)):
+                for run in range(runs):
+                    run_seed = seed + 1000 * k + run
+                    row = _one_run(scene, entry, exact_checker, preset, problems.starts[k], problems.goals[k],
+                                   time, run_seed, gt, resolution, repair, repair_time, plan, verify_path, repair_path)
+                    row.update(problem=k, run=run)
+                    paths.append({"checker": entry.name, "preset": preset.name, "problem": k, "run": run,
+                                  "verified": bool(row["success"]), "resolution_rad": resolution,
+                                  "waypoints": row.pop("_final")})
+                    rows.append(row)
+                    if bar:
+                        bar.update(1)
+                        done = [r for r in rows if r["checker"] == entry.name]
+                        bar.set_postfix_str(f"{entry.name}/{preset.name} success {100 * np.mean([r['success'] for r in done]):.0f}%")
+    if bar:
+        bar.close()
+    elapsed = _time.perf_counter() - t_start
+    gt.close()
+    if out_dir is not None:
+        write_outputs(Path(out_dir), scene, problems, checkers, preset_objs, rows, paths, runs, time, seed, elapsed, started)
+    return rows
+
+
+def _one_run(scene, entry, exact_checker, preset, start, goal, time, seed, gt, resolution, do_repair, repair_time,
+             plan, verify_path, repair_path) -> dict[str, Any]:  # type: ignore[no-untyped-def]
+    row: dict[str, Any] = {
+        "checker": entry.name, "preset": preset.name, "seed": seed,
+        "threshold": "" if entry.threshold is None else entry.threshold,
+        "found": False, "gt_valid": False, "repaired": False, "success": False,
+        "plan_s": 0.0, "verify_s": 0.0, "repair_s": 0.0, "length_rad": math.nan,
+        "states": 0, "motions": 0, "motion_states": 0,
+        "gt_checks_verify": 0, "gt_checks_repair": 0, "gt_checks_plan": 0, "waypoints": 0, "_final": [],
+    }
+    gt_before = gt.n_checked
+    try:
+        t0 = _time.perf_counter()
+        r = plan(scene, entry.checker, start, goal, preset=preset, time=time, seed=seed, stop_on_first=True)
+        row["plan_s"] = _time.perf_counter() - t0
+    except PlanningError:
+        row["status"] = "start or goal invalid"
+        row["total_s"] = 0.0
+        return row
+    counts = r.counts.as_dict()
+    row.update(states=counts["states"], motions=counts["motions"], motion_states=counts["motion_states"])
+    if exact_checker:
+        row["gt_checks_plan"] = gt.n_checked - gt_before
+    row["status"] = "exact solution" if r.exact else ("approximate solution" if r.found else "timeout")
+    if r.exact:
+        row["found"] = True
+        w = r.waypoints
+        v = verify_path(w, gt, resolution)
+        row.update(verify_s=v.seconds, gt_checks_verify=v.states_checked, gt_valid=v.valid)
+        if not v.valid and do_repair:
+            try:
+                w2, rep = repair_path(scene, w, gt, resolution, time=repair_time, seed=seed)
+                row.update(repair_s=rep.seconds, gt_checks_repair=rep.ground_truth_checks, repaired=rep.valid)
+                if rep.valid:
+                    w = w2
+            except PlanningError:
+                pass
+        row["success"] = bool(row["gt_valid"] or row["repaired"])
+        row["length_rad"] = float(np.linalg.norm(np.diff(w, axis=0), axis=1).sum()) if len(w) > 1 else 0.0
+        row["waypoints"] = len(w)
+        row["_final"] = np.asarray(w).tolist()
+    row["total_s"] = row["plan_s"] + row["verify_s"] + row["repair_s"]
+    return row
+
+
+# --------------------------------------------------------------------------- outputs
+
+
+def summarize(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Per (checker, preset): run count, rates and medians."""
+    groups: dict[tuple[str, str], list[dict[str, Any]]] = defaultdict(list)
+    for r in rows:
+        groups[(r["checker"], r["preset"])].append(r)
+    out = []
+    for (checker, preset), rs in groups.items():
+        found = [r for r in rs if r["found"]]
+        out.append({
+            "checker": checker,
+            "preset": preset,
+            "threshold": rs[0]["threshold"],
+            "runs": len(rs),
+            "found_rate": float(np.mean([r["found"] for r in rs])),
+            "invalid_path_rate": float(np.mean([not r["gt_valid"] for r in found])) if found else math.nan,
+            "success_rate": float(np.mean([r["success"] for r in rs])),
+            "success_rate_no_repair": float(np.mean([r["gt_valid"] for r in rs])),
+            "median_plan_s": _median([r["plan_s"] for r in rs]),
+            "median_verify_s": _median([r["verify_s"] for r in found]),
+            "median_repair_s": _median([r["repair_s"] for r in found if r["repair_s"] > 0]),
+            "median_total_s": _median([r["total_s"] for r in rs]),
+            "median_gt_checks": _median([r["gt_checks_plan"] + r["gt_checks_verify"] + r["gt_checks_repair"] for r in rs]),
+            "median_length_rad": _median([r["length_rad"] for r in found]),
+        })
+    return out
+
+
+def ompl_log(scene: Scene, checker: str, rows: list[dict[str, Any]], presets: list[Any], runs_per: int,
+             time_limit: float, seed: int, elapsed: float, started: datetime) -> str:
+    """An OMPL benchmark log (the format ``ompl_benchmark_statistics`` parses) for one checker."""
+    import ompl
+
+    props = [("time", "REAL", "plan_s"), ("solved", "BOOLEAN", "found"), ("status", "ENUM", "status"),
+             ("ground truth valid", "BOOLEAN", "gt_valid"), ("success after repair", "BOOLEAN", "success"),
+             ("verification time", "REAL", "verify_s"), ("repair time", "REAL", "repair_s"),
+             ("total time", "REAL", "total_s"), ("solution length", "REAL", "length_rad"),
+             ("valid state checks", "INTEGER", "states"), ("motion checks", "INTEGER", "motions"),
+             ("ground truth checks", "INTEGER", "gt_checks_total"), ("problem", "INTEGER", "problem")]
+    buf = io.StringIO()
+    w = buf.write
+    w(f"OMPL version {getattr(ompl, '__version__', '2.0')}\n")
+    w(f"Experiment {scene.name.replace('/', '_').replace(' ', '_')}_{checker}\n")
+    w("0 experiment properties\n")
+    w(f"Running on {socket.gethostname()}\n")
+    w(f"Starting at {started.strftime('%Y-%m-%d %H:%M:%S')}\n")
+    w(f"<<<|\ndcplan planning benchmark: scene {scene.name} (fingerprint {scene.fingerprint}), checker {checker}\n|>>>\n")
+    w(f"<<<|\n{platform.platform()} {platform.processor()}\n|>>>\n")
+    w(f"{seed} is the random seed\n")
+    w(f"{time_limit} seconds per run\n")
+    w("0 MB per run\n")
+    n_runs = max((len([r for r in rows if r["preset"] == p.name]) for p in presets), default=0)
+    w(f"{n_runs} runs per planner\n")
+    w(f"{elapsed:.3f} seconds spent to collect the data\n")
+    w("1 enum type\n")
+    w("status|" + "|".join(STATUSES) + "\n")
+    w(f"{len(presets)} planners\n")
+    for p in presets:
+        rs = [r for r in rows if r["preset"] == p.name]
+        w(f"{checker}/{p.name}\n")
+        settings = [f"type = geometric::{p.planner}", f"longest_valid_segment_fraction = {p.segment_fraction}"]
+        settings += [f"{k} = {v}" for k, v in sorted(p.parameters.items())]
+        w(f"{len(settings)} common properties\n")
+        for s in settings:
+            w(s.replace("\n", " ") + "\n")
+        w(f"{len(props)} properties for each run\n")
+        for name, typ, _ in props:
+            w(f"{name} {typ}\n")
+        w(f"{len(rs)} runs\n")
+        for r in rs:
+            vals = []
+            for _, typ, key in props:
+                if key == "gt_checks_total":
+                    v: Any = r["gt_checks_plan"] + r["gt_checks_verify"] + r["gt_checks_repair"]
+                elif key == "status":
+                    v = STATUSES.index(r["status"])
+                else:
+                    v = r[key]
+                if typ == "BOOLEAN":
+                    v = int(bool(v))
+                elif isinstance(v, float) and not math.isfinite(v):
+                    v = "nan"
+                vals.append(str(v))
+            w("; ".join(vals) + "; \n")
+        w(".\n")
+    return buf.getvalue()
+
+
+def _plots(out: Path, summary: list[dict[str, Any]], rows: list[dict[str, Any]]) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    checkers = list(dict.fromkeys(s["checker"] for s in summary))
+    presets = list(dict.fromkeys(s["preset"] for s in summary))
+    fig, ax = plt.subplots(figsize=(max(5, 1.6 * len(presets) * max(1, len(checkers)) / 2), 3.8))
+    width = 0.8 / max(1, len(checkers))
+    for i, c in enumerate(checkers):
+        vals = [next((100 * s["success_rate"] for s in summary if s["checker"] == c and s["preset"] == p), 0) for p in presets]
+        raw = [next((100 * s["success_rate_no_repair"] for s in summary if s["checker"] == c and s["preset"] == p), 0) for p in presets]
+        xs = np.arange(len(presets)) + i * width
+        ax.bar(xs, vals, width, label=f"{c} (after repair)")
+        ax.bar(xs, raw, width * 0.4, color="k", alpha=0.35)
+    ax.set_xticks(np.arange(len(presets)) + width * (len(checkers) - 1) / 2, presets)
+    ax.set_ylabel("success rate (%)  [dark: GT-valid without repair]")
+    ax.set_ylim(0, 105)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out / "success.png", dpi=110)
+    plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(max(5, 0.9 * len(checkers) * len(presets)), 3.8))
+    data, labels = [], []
+    for c in checkers:
+        for p in presets:
+            data.append([r["total_s"] for r in rows if r["checker"] == c and r["preset"] == p] or [math.nan])
+            labels.append(f"{c}\n{p}")
+    ax.boxplot(data)
+    ax.set_xticks(range(1, len(labels) + 1), labels, fontsize=7)
+    ax.set_yscale("log")
+    ax.set_ylabel("plan + verify + repair (s)")
+    fig.tight_layout()
+    fig.savefig(out / "times.png", dpi=110)
+    plt.close(fig)
+
+
+def write_outputs(out: Path, scene: Scene, problems: ProblemSet, checkers: list[CheckerEntry], presets: list[Any],
+                  rows: list[dict[str, Any]], paths: list[dict[str, Any]], runs: int, time_limit: float, seed: int,
+                  elapsed: float, started: datetime) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    buf = io.StringIO()
+    wr = csv.DictWriter(buf, fieldnames=FIELDS, extrasaction="ignore")
+    wr.writeheader()
+    wr.writerows(rows)
+    atomic_write_text(out / "runs.csv", buf.getvalue())
+    atomic_write_text(out / "paths.jsonl", "".join(json.dumps(p) + "\n" for p in paths))
+    for entry in checkers:
+        rs = [r for r in rows if r["checker"] == entry.name]
+        atomic_write_text(out / "ompl" / f"{entry.name.replace('/', '_')}.log",
+                          ompl_log(scene, entry.name, rs, presets, runs, time_limit, seed, elapsed, started))
+    summary = summarize(rows)
+    meta = {"scene": scene.name, "fingerprint": scene.fingerprint, "problems": len(problems), "runs": runs,
+            "time_limit_s": time_limit, "seed": seed, "presets": [p.name for p in presets],
+            "checkers": [e.name for e in checkers], "machine": f"{platform.machine()}, {platform.processor()}",
+            "elapsed_s": elapsed}
+    atomic_write_text(out / "summary.json", json.dumps({"meta": meta, "summary": summary}, indent=1))
+    lines = [
+        f"# Planning benchmark on {scene.name}",
+        "",
+        f"{len(problems)} problems x {runs} run(s), time limit {time_limit} s per plan (stop at the first exact "
+        f"solution), presets {', '.join(p.name for p in presets)}; every found path verified densely with ground "
+        f"truth and, where invalid, repaired. Wall time {elapsed:.0f} s. Times are medians over all runs (a failed run "
+        "counts its time); the invalid-path rate is over found paths, before repair.",
+        "",
+        "| checker | preset | runs | found % | invalid-path % (no repair) | success % no repair | success % after repair "
+        "| plan s | verify s | repair s | total s | GT checks |",
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    def f(v: float, pct: bool = False) -> str:
+        return "-" if not math.isfinite(v) else (f"{100 * v:.0f}" if pct else f"{v:.3f}")
+    for s in summary:
+        lines.append(
+            f"| {s['checker']} | {s['preset']} | {s['runs']} | {f(s['found_rate'], True)} | {f(s['invalid_path_rate'], True)} "
+            f"| {f(s['success_rate_no_repair'], True)} | {f(s['success_rate'], True)} | {f(s['median_plan_s'])} "
+            f"| {f(s['median_verify_s'])} | {f(s['median_repair_s'])} | {f(s['median_total_s'])} | {s['median_gt_checks']:.0f} |"
+        )
+    lines += ["", "![success](success.png)", "", "![times](times.png)", ""]
+    atomic_write_text(out / "summary.md", "\n".join(lines))
+    _plots(out, summary, rows)
