@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from dcplan.cli import main
-from dcplan.dataset import Dataset, sample_uniform
+from dcplan.dataset import sample_uniform
 from dcplan.errors import ConfigurationError, DatasetError, ModelError
 from dcplan.metrics import confusion, majority_accuracy
 from dcplan.models import CollisionModel, DeepCollide, load_model, read_header, train_model
@@ -153,7 +153,7 @@ def test_corrupt_truncated_and_foreign_files(model_file, demo_scene, tmp_path):
 
     with safe_open(str(model_file), framework="numpy") as fh:
         meta = fh.metadata()
-        tensors = {k: fh.get_tensor(k) for k in fh.keys() if k != "block1.0.weight"}
+        tensors = {k: fh.get_tensor(k) for k in fh.keys() if k != "block1.0.weight"}  # noqa: SIM118
     partial = tmp_path / "partial.safetensors"
     save_file(tensors, str(partial), metadata=meta)
     with pytest.raises(ModelError, match="tensor 'block1.0.weight' is missing"):

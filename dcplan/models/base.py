@@ -44,7 +44,7 @@ HEADER_KEY = "dcplan"
 FEATURES = "fk-com"  # link centre-of-mass positions, facts section 4
 
 #: kind name -> model class; filled by subclasses defining ``kind``.
-MODEL_KINDS: dict[str, type["CollisionModel"]] = {}
+MODEL_KINDS: dict[str, type[CollisionModel]] = {}
 
 
 # --------------------------------------------------------------------------- hyperparameters
@@ -152,7 +152,7 @@ class CollisionModel(ABC):
     def fitted(self) -> bool:
         return self._fitted
 
-    def fit(self, dataset: Any, **options: Any) -> "CollisionModel":
+    def fit(self, dataset: Any, **options: Any) -> CollisionModel:
         """Learn from ``dataset`` (a :class:`dcplan.dataset.Dataset` of this scene); returns self.
 
         ``options`` are passed to the kind's learner (e.g. ``progress=True``).
@@ -315,10 +315,10 @@ def _read(path: Path, tensors: bool) -> tuple[dict[str, Any], dict[str, NDArray[
     try:
         with safe_open(str(path), framework="numpy") as fh:
             meta = fh.metadata() or {}
-            arrays = {k: fh.get_tensor(k) for k in fh.keys()} if tensors else {}
+            arrays = {k: fh.get_tensor(k) for k in fh.keys()} if tensors else {}  # noqa: SIM118
     except ModelError:
         raise
-    except Exception as exc:  # safetensors raises its own error types (and OSError)
+    except Exception as exc:  # noqa: BLE001  (safetensors raises its own error types, and OSError)
         raise ModelError(
             f"{path}: not a readable model file (expected a dcplan safetensors model: {exc})"
         ) from None

@@ -168,7 +168,7 @@ class _Folded:
         return torch.mv(g, self.w6).add_(self.c6)
 
     def run_one(self, x: NDArray[np.float64]) -> float:
-        """Score of one feature vector (D,) float64, through preallocated buffers."""
+        """Score of one feature vector (D,) float64, through preallocated buffers, on one thread."""
         b = self._one
         if b is None:
             w, e = self.width, 2 * self.L * self.n_features
@@ -180,6 +180,16 @@ class _Folded:
                 "h2": torch.empty((1, w)),
                 "o": torch.empty((1,)),
             }
+        threads = torch.get_num_threads()
+        if threads != 1:  # one row: threads only wait on each other (and stall on a busy machine)
+            torch.set_num_threads(1)
+        try:
+            return self._run_one(b, x)
+        finally:
+            if threads != 1:
+                torch.set_num_threads(threads)
+
+    def _run_one(self, b: dict[str, torch.Tensor], x: NDArray[np.float64]) -> float:
         xb = b["x"]
         xb.numpy()[0] = x
         enc, z, h1, h2 = b["enc"], b["z"], b["h1"], b["h2"]

@@ -104,7 +104,7 @@ class FastronKernelModel:
         points: NDArray[np.float64],
         y: NDArray[np.bool_],
         features: NDArray[np.float64] | None = None,
-    ) -> "FastronKernelModel":
+    ) -> FastronKernelModel:
         """Train from scratch on points (N, d) with labels (N,) bool (True = collision)."""
         points = np.asarray(points, dtype=np.float64)
         x = self._features(points) if features is None else np.asarray(features, dtype=np.float64)
