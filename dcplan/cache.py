@@ -31,3 +31,37 @@ def cached_uniform(scene: Scene, n: int, seed: int, workers: int | None = None, 
     ds = sample_uniform(scene, n, seed=seed, workers=workers, progress=progress)
     ds.save(path)
     return ds
+
+
+def model_path(scene: Scene, kind: str, n: int, seed: int, settings: dict | None = None) -> Path:
+    """Cache file of a ``kind`` model with ``settings`` fitted on ``cached_uniform(scene, n, seed)``."""
+    import hashlib
+    import json
+
+    tag = hashlib.sha256(json.dumps(settings or {}, sort_keys=True, default=str).encode()).hexdigest()[:8]
+    return cache_dir() / "models" / f"{scene.fingerprint}-{kind}-{tag}-n{n}-s{seed}.safetensors"
+
+
+def cached_model(
+    scene: Scene,
+    kind: str,
+    n: int,
+    seed: int = 0,
+    settings: dict | None = None,
+    workers: int | None = None,
+    progress: bool = False,
+):  # -> CollisionModel (import kept lazy: torch loads only when a model is needed)
+    """A ``kind`` model fitted on ``n`` cached uniform samples: loaded if cached, else trained and cached.
+
+    Returns ``(model, trained)`` where ``trained`` says whether it was fitted just now.
+    """
+    from .models import load_model, train_model
+
+    path = model_path(scene, kind, n, seed, settings)
+    if path.exists():
+        return load_model(path, scene), False
+    data = cached_uniform(scene, n, seed, workers=workers, progress=progress)
+    model = train_model(kind, scene, data, dict(settings or {}), progress=progress)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    model.save(path)
+    return model, True

@@ -118,15 +118,17 @@ _worker: GroundTruth | None = None
 
 def _init_worker(scene: Scene) -> None:
     global _worker
-    # pybullet prints its build time on import, straight to fd 1: keep it off the user's terminal.
-    saved = os.dup(1)
+    # pybullet prints its build time on import, straight to the C streams: keep it off the terminal.
+    saved = [os.dup(1), os.dup(2)]
     try:
         with open(os.devnull, "w") as devnull:
             os.dup2(devnull.fileno(), 1)
+            os.dup2(devnull.fileno(), 2)
             import pybullet  # noqa: F401
     finally:
-        os.dup2(saved, 1)
-        os.close(saved)
+        for fd, copy in zip((1, 2), saved):
+            os.dup2(copy, fd)
+            os.close(copy)
     _worker = GroundTruth(scene)
 
 

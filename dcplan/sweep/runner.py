@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import os
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -90,13 +91,14 @@ def run_sweep(
     pending = [t for t in tasks if t.id not in done]
     workers = spec.workers or max(1, default_workers() // spec.threads)
 
+    if len(pending) < len(tasks):
+        print(f"resuming: {len(tasks) - len(pending)} of {len(tasks)} tasks already finished in {rows_path}",
+              file=sys.stderr, flush=True)
     bar = None
     if progress:
         from tqdm import tqdm
 
         bar = tqdm(total=len(tasks), initial=len(tasks) - len(pending), unit="task", desc=f"sweep {spec.name}")
-        if done:
-            bar.write(f"resuming: {len(tasks) - len(pending)} of {len(tasks)} tasks already finished in {rows_path}")
 
     data: dict[tuple[str, int, int], dict[str, Any]] = {}
     for t in pending:

@@ -23,7 +23,7 @@ def run_task(task: dict[str, Any], train: dict[str, np.ndarray], test: dict[str,
     import torch
 
     from ..dataset import Dataset
-    from ..metrics import evaluate
+    from ..metrics import confusion, inference_timings
     from ..models import train_model
     from ..scene import load_scene
 
@@ -32,13 +32,14 @@ def run_task(task: dict[str, Any], train: dict[str, np.ndarray], test: dict[str,
     train_ds = Dataset(train["q"], train["collides"], scene.fingerprint, scene.name)
     test_ds = Dataset(test["q"], test["collides"], scene.fingerprint, scene.name)
     settings = dict(task["setting"])
+    settings.setdefault("seed", task["seed"])
     if task["model"] == "deepcollide":
-        settings.setdefault("seed", task["seed"])
         settings.setdefault("threads", int(task["threads"]))
     t0 = time.perf_counter()
     model = train_model(task["model"], scene, train_ds, settings)
     train_s = time.perf_counter() - t0
-    m = evaluate(model, test_ds)
+    c = confusion(model.collides(test_ds.q), test_ds.collides)
+    m = {"accuracy": c.accuracy, "tpr": c.tpr, "tnr": c.tnr, **inference_timings(model, test_ds.q)}
     row = {
         "task": task["id"],
         "scene": scene.name,
@@ -61,6 +62,7 @@ def run_task(task: dict[str, Any], train: dict[str, np.ndarray], test: dict[str,
         "train_s": train_s,
         "infer_us": m["per_config_us"],
         "infer_us_no_fk": m["per_config_us_no_fk"],
+        "single_us": m["single_us"],
         "training": getattr(model, "training_", None) or {},
         "finished_at": time.time(),
         "host": socket.gethostname(),

@@ -1,0 +1,143 @@
+"""Planner success against ground truth with learned checkers, and the safety knob.
+
+On each scene (default ``paper/pareto-0..2``) with its shipped *test* problems
+(``benchmarks/problems/<scene>-test.json``): ground truth, DeepCollide (recommended setting) and
+Fastron FK (authors' setting), each trained on ``--train`` uniform samples (cached), plan with each
+preset; every found path is verified densely with ground truth and repaired when invalid
+(``dcplan.planbench``). Then the safety knob: DeepCollide with each decision threshold in
+``--thresholds`` plans with RRTConnect without repair, giving the ground-truth-invalid path rate
+against the found rate. Writes per-scene benchmark folders (runs.csv, OMPL logs, plots) and a
+combined ``summary.md`` / ``summary.json`` to ``--out``.
+
+    python benchmarks/planning_success.py [--scenes paper/pareto-0,paper/pareto-1,paper/pareto-2]
+        [--presets RRTConnect,RRT,PRM] [--runs 1] [--time 10] [--train 30000]
+        [--thresholds -0.5,0,0.5,1] [--out results/planning_success]
+
+Targets: DeepCollide with repair succeeds at least as often as ground-truth planning, with a
+median total time (plan + verify + repair) at most 1/3 of ground truth's, in the same run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import platform
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+
+from dcplan.cache import cached_model
+from dcplan.files import atomic_write_text
+from dcplan.groundtruth import GroundTruth
+from dcplan.planbench import CheckerEntry, run_plan_benchmark
+from dcplan.problems import load_problems
+from dcplan.scene import load_scene
+
+PROBLEMS = Path(__file__).resolve().parent / "problems"
+FASTRON = {"gamma": 10, "beta": 100, "max_support_points": 3000, "max_updates": 5000}
+
+
+def _agg(rows: list[dict]) -> dict:
+    found = [r for r in rows if r["found"]]
+    return {
+        "runs": len(rows),
+        "found_rate": float(np.mean([r["found"] for r in rows])),
+        "invalid_path_rate": float(np.mean([not r["gt_valid"] for r in found])) if found else math.nan,
+        "success_no_repair": float(np.mean([r["gt_valid"] for r in rows])),
+        "success_rate": float(np.mean([r["success"] for r in rows])),
+        "median_total_s": float(np.median([r["total_s"] for r in rows])),
+        "median_plan_s": float(np.median([r["plan_s"] for r in rows])),
+    }
+
+
+def main(argv: list[str] | None = None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenes", default="paper/pareto-0,paper/pareto-1,paper/pareto-2")
+    ap.add_argument("--presets", default="RRTConnect,RRT,PRM")
+    ap.add_argument("--runs", type=int, default=1, help="runs per problem")
+    ap.add_argument("--time", type=float, default=10.0, help="planning time limit per run, seconds")
+    ap.add_argument("--train", type=int, default=30000, help="uniform training samples per model")
+    ap.add_argument("--thresholds", default="-0.5,0,0.5,1", help="DeepCollide thresholds for the safety knob")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", type=Path, default=Path("results/planning_success"))
+    args = ap.parse_args(argv)
+    presets = [p for p in args.presets.split(",") if p]
+    thresholds = [float(t) for t in args.thresholds.split(",") if t]
+    all_rows, knob_rows = [], []
+    for name in [s for s in args.scenes.split(",") if s]:
+        scene = load_scene(name)
+        problems = load_problems(PROBLEMS / f"{name.split('/')[-1]}-test.json", scene)
+        print(f"{name}: models (cached under .dcplan-cache/models) ...", flush=True)
+        dc, _ = cached_model(scene, "deepcollide", args.train, args.seed, {}, progress=True)
+        fk, _ = cached_model(scene, "fastron", args.train, args.seed, FASTRON, progress=True)
+        entries = [CheckerEntry("groundtruth", GroundTruth(scene)), CheckerEntry("deepcollide", dc),
+                   CheckerEntry("fastron", fk)]
+        out = args.out / name.replace("/", "_")
+        rows = run_plan_benchmark(scene, problems, entries, presets, runs=args.runs, time=args.time,
+                                  out_dir=out, seed=args.seed)
+        for r in rows:
+            r["scene"] = name
+        all_rows += rows
+        knob = [CheckerEntry(f"deepcollide@{t:g}", dc, t) for t in thresholds]
+        krows = run_plan_benchmark(scene, problems, knob, ["RRTConnect"], runs=args.runs, time=args.time,
+                                   out_dir=out / "safety_knob", seed=args.seed, repair=False)
+        dc.threshold = 0.0
+        for r in krows:
+            r["scene"] = name
+        knob_rows += krows
+
+    groups = defaultdict(list)
+    for r in all_rows:
+        groups[(r["checker"], r["preset"])].append(r)
+    summary = {f"{c}/{p}": _agg(rs) for (c, p), rs in groups.items()}
+    kg = defaultdict(list)
+    for r in knob_rows:
+        kg[r["checker"]].append(r)
+    knob = {c: _agg(rs) for c, rs in kg.items()}
+    lines = [
+        "# Planning with learned checkers vs ground truth",
+        "",
+        f"Scenes {args.scenes}; 10 test problems each (benchmarks/problems/*-test.json), {args.runs} run(s) per problem, "
+        f"{args.time} s limit, stop at the first exact solution, then simplification; every found path verified "
+        f"densely with ground truth (1/4 of the planning resolution) and repaired when invalid. Models: DeepCollide "
+        f"L=12, beta=1, sigma=1 and Fastron FK {FASTRON}, trained on {args.train} uniform samples. "
+        f"Machine: {platform.machine()} {platform.processor()}. Medians over all runs of all scenes.",
+        "",
+        "| checker / preset | runs | found % | invalid-path % (no repair) | success % no repair | success % with repair "
+        "| median plan s | median total s | total vs GT (same preset) |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for key, s in summary.items():
+        gt = summary.get(f"groundtruth/{key.split('/')[1]}")
+        ratio = s["median_total_s"] / gt["median_total_s"] if gt and gt["median_total_s"] > 0 else math.nan
+        lines.append(f"| {key} | {s['runs']} | {100 * s['found_rate']:.0f} | {100 * s['invalid_path_rate']:.0f} "
+                     f"| {100 * s['success_no_repair']:.0f} | {100 * s['success_rate']:.0f} | {s['median_plan_s']:.3f} "
+                     f"| {s['median_total_s']:.3f} | {ratio:.2f}x |")
+    lines += ["", "## Safety knob (DeepCollide threshold, RRTConnect, no repair)", "",
+              "| threshold | runs | found % | GT-invalid path % (of found) | GT-valid % (of all runs) | median plan s |",
+              "|---|---:|---:|---:|---:|---:|"]
+    for c, s in knob.items():
+        lines.append(f"| {c.split('@')[1]} | {s['runs']} | {100 * s['found_rate']:.0f} | {100 * s['invalid_path_rate']:.0f} "
+                     f"| {100 * s['success_no_repair']:.0f} | {s['median_plan_s']:.3f} |")
+    targets = []
+    for p in presets:
+        g, d = summary.get(f"groundtruth/{p}"), summary.get(f"deepcollide/{p}")
+        if g and d:
+            targets.append(f"- {p}: DeepCollide success with repair {100 * d['success_rate']:.0f} % vs ground truth "
+                           f"{100 * g['success_rate']:.0f} % ({'met' if d['success_rate'] >= g['success_rate'] else 'NOT met'}); "
+                           f"median total {d['median_total_s']:.3f} s vs {g['median_total_s']:.3f} s = "
+                           f"{d['median_total_s'] / g['median_total_s']:.2f}x (target <= 0.33: "
+                           f"{'met' if d['median_total_s'] <= g['median_total_s'] / 3 else 'NOT met'})")
+    lines += ["", "## Targets", "", *targets, ""]
+    text = "\n".join(lines)
+    args.out.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(args.out / "summary.md", text)
+    atomic_write_text(args.out / "summary.json", json.dumps({"summary": summary, "safety_knob": knob}, indent=1))
+    print(text)
+    return {"summary": summary, "safety_knob": knob}
+
+
+if __name__ == "__main__":
+    main()
