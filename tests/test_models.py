@@ -79,7 +79,8 @@ def test_shapes_and_single_state_equal_batched(model, data, demo_scene):
     q = data[1].q[:40]
     batched = model.score(q)
     assert batched.shape == (40,) and batched.dtype == np.float64
-    assert model.score(q[0]).shape == (1,)
+    assert model.score(q[0]).shape == () and model.score(q[0]) == pytest.approx(batched[0])
+    assert model.collides(q[0]) == (batched[0] > 0) and model.score(q[:0]).shape == (0,)
     one = np.array([model.score_one(row) for row in q])
     np.testing.assert_allclose(one, batched, rtol=1e-5, atol=1e-5)
     assert [model.collides_one(row) for row in q] == list(model.collides(q))
@@ -168,6 +169,14 @@ def test_seeded_training_is_reproducible(demo_scene, data):
     c = DeepCollide(demo_scene, seed=6, **kw).fit(small).score(data[1].q)
     np.testing.assert_array_equal(a, b)
     assert not np.array_equal(a, c)
+
+
+def test_weight_average_option(demo_scene, data):
+    small = data[0].subset(slice(0, 800))
+    kw = {"L": 4, "width": 16, "epochs": 3, "threads": 1, "seed": 1}
+    a = DeepCollide(demo_scene, **kw).fit(small).score(data[1].q)
+    b = DeepCollide(demo_scene, ema=0.9, **kw).fit(small).score(data[1].q)
+    assert np.all(np.isfinite(b)) and not np.array_equal(a, b)
 
 
 def test_early_stopping(demo_scene, data):

@@ -173,12 +173,16 @@ class CollisionModel(ABC):
         return self.kinematics.features(self._as_batch(q))
 
     def score(self, q: Any) -> NDArray[np.float64]:
-        """Scores (N,) float64 for configurations (N, dof) or (dof,) radians; > threshold = collision."""
+        """Scores (N,) float64 for configurations (N, dof) radians; > threshold = collision.
+
+        One configuration (dof,) gives a 0-d score, as :meth:`GroundTruth.check` gives one label.
+        """
         self._require_fitted()
         q2 = self._as_batch(q)
         if len(q2) == 0:
             return np.zeros(0)
-        return self.score_features(self.kinematics.features(q2))
+        out = self.score_features(self.kinematics.features(q2))
+        return out.reshape(()) if np.ndim(q) == 1 else out
 
     def score_features(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
         """Scores (N,) float64 for FK features (N, n_features) metres (FK excluded)."""
@@ -189,7 +193,7 @@ class CollisionModel(ABC):
         return self._score_features(x)
 
     def collides(self, q: Any) -> NDArray[np.bool_]:
-        """Collision labels (N,) bool for configurations (N, dof) or (dof,) radians."""
+        """Collision labels (N,) bool for configurations (N, dof) radians ((dof,) -> 0-d)."""
         return self.score(q) > self.threshold
 
     check = collides
