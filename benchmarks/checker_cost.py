@@ -53,6 +53,9 @@ REPEATS = 5
 
 PAPER = {"L": 12, "sigma": 1.0, "beta": 1.0, "width": 256}
 FAST = {"L": 12, "sigma": 1.0, "beta": 1.0, "width": 64}
+#: Fastron FK: the authors' gamma and support budget; beta 1 (their example's beta 100 calls most of
+#: a 70 %-occupied scene a collision, which leaves few start/goal pairs free under it).
+FASTRON = {"gamma": 10.0, "beta": 1.0, "max_support_points": 3000, "max_updates": 5000}
 
 
 def model_for(kind: str, settings: dict[str, Any], scene: Scene, path: str | None, n_train: int,
@@ -205,7 +208,7 @@ def main(argv: list[str] | None = None) -> int:
     checkers["deepcollide"] = model_for("deepcollide", PAPER, scene, args.deepcollide, args.train, args.seed, log)
     checkers["deepcollide-fast"] = model_for("deepcollide", FAST, scene, args.fast_deepcollide, args.train, args.seed, log)
     if not args.no_fastron:
-        checkers["fastron"] = model_for("fastron", {}, scene, args.fastron, args.train, args.seed, log)
+        checkers["fastron"] = model_for("fastron", FASTRON, scene, args.fastron, args.train, args.seed, log)
     import torch
 
     torch.set_num_threads(args.threads)

@@ -127,3 +127,31 @@ def test_harvest_with_learned_checker_labels_afterwards(demo_scene, gt, model, t
     r = plan(demo_scene, model, start, goal, time=5.0, seed=1, record=True)
     h = harvest(demo_scene, r.recorder, tmp_path / "h.npz", exact=False, workers=1)
     assert h.labelled_by_ground_truth == h.distinct > 0
+
+
+@pytest.fixture(scope="module")
+def fastron(demo_scene):
+    from dcplan.dataset import sample_uniform
+    from dcplan.models import FastronFK
+
+    ds = sample_uniform(demo_scene, 3000, seed=11, workers=1)
+    return FastronFK(demo_scene, gamma=1.0, beta=1.0).fit(ds)
+
+
+PRESETS = ["RRTConnect", "RRT", "PRM", "PRMstar", "RRTstar", "BITstar", "KPIECE1"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("kind", ["deepcollide", "fastron"])
+@pytest.mark.parametrize("preset", PRESETS)
+def test_each_learned_checker_and_preset_repaired(demo_scene, gt, model, fastron, kind, preset):
+    checker = model if kind == "deepcollide" else fastron
+    start, goal = random_query(demo_scene, np.random.default_rng(1), gt, checker)
+    r = plan(demo_scene, checker, start, goal, preset=preset, time=10.0, seed=1, stop_on_first=True, ground_truth=gt)
+    assert r.exact and r.checker == kind
+    res = r.resolution / 4
+    w, report = repair(demo_scene, r.waypoints, gt, res, time=5.0, seed=1)
+    assert report.valid and verify_path(w, gt, res).valid
+    np.testing.assert_array_equal(w[0], start)
+    np.testing.assert_array_equal(w[-1], goal)
+    assert np.all(w >= demo_scene.lower) and np.all(w <= demo_scene.upper)
