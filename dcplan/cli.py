@@ -341,7 +341,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
             q = random_free_configuration(scene, rng, gt, *(() if exact else (checker,)))
         ends.append(q)
     result = plan(scene, checker, ends[0], ends[1], preset=preset, time=args.time, seed=args.seed,
-                  record=bool(args.harvest), ground_truth=gt if verify else None, name=label)
+                  record=bool(args.harvest), ground_truth=gt if verify else None, name=label,
+                  stop_on_first=args.first)
     print(f"{preset.name} with {label} in {scene.name}: {result.status.lower()} in "
           f"{result.planning_seconds:.3f} s (+{result.simplify_seconds:.3f} s simplifying), "
           f"{len(result.waypoints)} waypoints, length {result.length:.3f} rad")
@@ -403,6 +404,8 @@ def _register_plan(sub: argparse._SubParsersAction) -> None:
     pl.add_argument("--goal", required=True, type=_configuration_arg, metavar="Q|random", help="as --start")
     pl.add_argument("--time", type=float, default=5.0, help="planning time limit, seconds (default 5)")
     pl.add_argument("--seed", type=int, default=0, help="seed of OMPL's sampling and of random start/goal")
+    pl.add_argument("--first", action="store_true",
+                    help="stop at the first solution (optimising planners otherwise use all of --time)")
     pl.add_argument("--threshold", type=float, default=None, help="decision threshold of a learned checker")
     pl.add_argument("--verify", action="store_true",
                     help="check the path densely with ground truth (start and goal must be free under it)")
