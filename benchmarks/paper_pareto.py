@@ -153,11 +153,16 @@ def machine() -> dict[str, Any]:
     }
 
 
-def run_one(setting: Setting, scene: Scene, train: Dataset, test: Dataset, seed: int, progress: bool) -> Row:
+def run_one(setting: Setting, scene: Scene, train: Dataset, test: Dataset, seed: int, progress: bool,
+            save_dir: Path | None = None) -> Row:
     t0 = time.perf_counter()
     settings = {**setting.settings, "seed": seed}
     model = train_model(setting.kind, scene, train, settings, progress=progress)
     train_s = time.perf_counter() - t0
+    if save_dir is not None:
+        save_dir.mkdir(parents=True, exist_ok=True)
+        name = f"{Path(scene.name).name}-{setting.label.replace(' ', '_').replace('=', '')}.safetensors"
+        model.save(save_dir / name)
     c = confusion(model.collides(test.q), test.collides)
     t = inference_timings(model, test.q)
     s = model.training_summary_
@@ -285,6 +290,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--cache", type=Path, default=Path(".dcplan-cache/datasets"), help="dataset cache folder")
     ap.add_argument("-o", "--output", type=Path, default=Path("results/paper_pareto"), help="output folder")
     ap.add_argument("--progress", action="store_true", help="show training progress bars")
+    ap.add_argument("--save-models", action="store_true", help="also write every model to OUTPUT/models/")
     args = ap.parse_args(argv)
     models = [m.strip() for m in args.models.split(",") if m.strip()]
     bad = sorted(set(models) - {"deepcollide", "fastron"})
@@ -302,7 +308,8 @@ def main(argv: list[str] | None = None) -> int:
         test = cached_dataset(scene, args.n_test, 1, args.cache, args.workers)
         print(f"{scene.name}: occupancy train {100 * train.occupancy:.1f} %, test {100 * test.occupancy:.1f} %", flush=True)
         for s in settings:
-            r = run_one(s, scene, train, test, args.seed, args.progress)
+            r = run_one(s, scene, train, test, args.seed, args.progress,
+                        args.output / "models" if args.save_models else None)
             rows.append(r)
             print(f"  {r.setting:<50} acc {100 * r.accuracy:5.1f} %  TPR {100 * r.tpr:5.1f} %  TNR {100 * r.tnr:5.1f} %  "
                   f"train {r.train_s:6.1f} s  {r.per_config_us:7.2f} us/cfg incl. FK  {r.per_config_us_no_fk:7.2f} no FK  "
