@@ -624,6 +624,39 @@ def _register_bench(sub: argparse._SubParsersAction) -> None:
 EXTRA_COMMANDS.append(_register_bench)
 
 
+# --------------------------------------------------------------------------- demo
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    from .demo import run_demo
+    from .scene import load_scene
+
+    scene = load_scene(args.scene)
+    r = run_demo(scene, kind=args.checker, out=args.output, n_train=args.n, seed=args.seed, time_limit=args.time,
+                 html=not args.no_html)
+    s = r.summary
+    print(f"\ndemo on {s['scene']}: {s['checker']} held-out accuracy {100 * s['accuracy']:.1f} %, "
+          f"path {'found' if s['found'] else 'NOT found'} in {s['planning_s']:.2f} s, "
+          f"{'verified collision-free by ground truth' if s['verified'] else 'NOT verified'}; total {s['total_s']:.1f} s")
+    print(f"wrote {r.path_file}" + (f" and {r.html_file} (open it in a browser: no server needed)" if r.html_file else ""))
+    return 0 if s["found"] and s["verified"] else 1
+
+
+def _register_demo(sub: argparse._SubParsersAction) -> None:
+    dm = sub.add_parser("demo", help="the main job end to end on a shipped scene: label, train, plan, verify, replay")
+    dm.add_argument("--scene", default="demo", help="short name or YAML file (default: demo)")
+    dm.add_argument("--checker", choices=["deepcollide", "fastron"], default="deepcollide", help="learned checker")
+    dm.add_argument("-n", type=_count, default=20000, help="uniform training samples (default 20000)")
+    dm.add_argument("--seed", type=int, default=0, help="seed of data, training, query and planning")
+    dm.add_argument("--time", type=float, default=5.0, help="planning time limit, seconds")
+    dm.add_argument("--no-html", action="store_true", help="skip the HTML replay")
+    dm.add_argument("-o", "--output", type=Path, default=Path("results/demo"), help="output folder (default results/demo)")
+    dm.set_defaults(func=cmd_demo)
+
+
+EXTRA_COMMANDS.append(_register_demo)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)

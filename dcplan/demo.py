@@ -1,0 +1,119 @@
+"""The main job, end to end: label, train (or reuse), plan with the learned checker, verify, replay.
+
+``dcplan demo`` on the shipped ``demo`` scene: label uniform samples with ground truth, train
+DeepCollide (or reuse the cached model for that scene fingerprint), measure accuracy on a held-out
+set, plan a random hard query (start and goal free, straight line colliding) with RRTConnect and
+the learned checker, verify the path densely with ground truth (repairing it when invalid), and
+write the path (JSON) and an HTML replay.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .cache import cached_model, cached_uniform, model_path
+from .files import atomic_write_text
+from .groundtruth import GroundTruth
+from .metrics import confusion, inference_timings
+from .scene import Scene
+
+#: Training samples and held-out samples of the demo (and of ``--checker deepcollide|fastron``).
+DEMO_TRAIN = 20_000
+DEMO_TEST = 2_000
+TEST_SEED_OFFSET = 1000
+
+
+def default_model(scene: Scene, kind: str, n: int = DEMO_TRAIN, seed: int = 0, progress: bool = False) -> tuple[Any, bool]:
+    """The cached ``kind`` model ("deepcollide" or "fastron") of ``scene``: (model, trained now)."""
+    return cached_model(scene, kind, n, seed, {}, progress=progress)
+
+
+@dataclass
+class DemoResult:
+    summary: dict[str, Any]
+    path_file: Path
+    html_file: Path | None
+
+
+def run_demo(
+    scene: Scene,
+    kind: str = "deepcollide",
+    out: str | Path = "results/demo",
+    n_train: int = DEMO_TRAIN,
+    n_test: int = DEMO_TEST,
+    seed: int = 0,
+    time_limit: float = 5.0,
+    html: bool = True,
+    log: Any = print,
+) -> DemoResult:
+    """Run the main job on ``scene``; write ``out/path.json`` and ``out/replay.html``."""
+    from .planning import DEFAULT_VERIFY_FACTOR, plan, random_query, repair, set_ompl_log_level, verify_path
+
+    set_ompl_log_level("error")
+    out = Path(out)
+    t0 = time.perf_counter()
+    log(f"[1/5] {n_train} uniform training samples of {scene.name} ({scene.dof} DoF), labelled by ground truth ...")
+    train = cached_uniform(scene, n_train, seed, progress=True)
+    test = cached_uniform(scene, n_test, seed + TEST_SEED_OFFSET, progress=True)
+    t_data = time.perf_counter() - t0
+    log(f"      occupancy {100 * train.occupancy:.1f} % in collision ({t_data:.1f} s)")
+    cached = model_path(scene, kind, n_train, seed, {}).exists()
+    log(f"[2/5] {kind}: {'reusing the cached model' if cached else 'training'} ({model_path(scene, kind, n_train, seed, {})}) ...")
+    t1 = time.perf_counter()
+    model, trained = default_model(scene, kind, n_train, seed, progress=True)
+    t_train = time.perf_counter() - t1
+    c = confusion(model.collides(test.q), test.collides)
+    timing = inference_timings(model, test.q, repeats=3)
+    log(f"      held-out accuracy {100 * c.accuracy:.1f} % (TPR {100 * c.tpr:.1f} %, TNR {100 * c.tnr:.1f} %) on {len(test)} "
+        f"samples; {timing['per_config_us']:.1f} us/config batched incl. FK; {'trained' if trained else 'loaded'} in {t_train:.1f} s")
+
+    gt = GroundTruth(scene)
+    rng = np.random.default_rng(seed)
+    log("[3/5] a hard query: start and goal free under ground truth and the model, straight line colliding ...")
+    start, goal = random_query(scene, rng, gt, model)
+    log(f"[4/5] RRTConnect with {kind} as the checker ({time_limit} s limit) ...")
+    result = plan(scene, model, start, goal, time=time_limit, seed=seed, ground_truth=gt, name=kind)
+    log(f"      {result.status.lower()} in {result.planning_seconds:.3f} s (+{result.simplify_seconds:.3f} s simplifying); "
+        f"{result.counts.states} states and {result.counts.motions} motions checked by the model")
+    verified = False
+    info: dict[str, Any] = {}
+    if result.exact:
+        res = result.resolution * DEFAULT_VERIFY_FACTOR
+        v = verify_path(result.waypoints, gt, res)
+        info = {"resolution_rad": res, "planning_resolution_rad": result.resolution, "initial": v.as_dict(), "repair": None}
+        verified = v.valid
+        log(f"[5/5] ground-truth verification at {res:.4f} rad ({v.states_checked} checks, {v.seconds:.2f} s): "
+            f"{'collision-free' if v.valid else f'in collision from segment {v.first_colliding_segment}; repairing'}")
+        if not v.valid:
+            w, rep = repair(scene, result.waypoints, gt, res, time=time_limit, seed=seed)
+            result.waypoints = w
+            info["repair"] = rep.as_dict()
+            verified = rep.valid
+            log(f"      repair: {rep.stretches_replanned} stretches replanned with ground truth in {rep.seconds:.2f} s: "
+                f"{'collision-free' if rep.valid else 'still in collision'}")
+        info["valid"] = verified
+    result.verification = info or None
+    out.mkdir(parents=True, exist_ok=True)
+    path_file = out / "path.json"
+    atomic_write_text(path_file, json.dumps(result.to_json(), indent=1) + "\n")
+    html_file = None
+    if html and result.found:
+        from .viz import write_html
+
+        html_file = out / "replay.html"
+        write_html(scene, result.waypoints, html_file)
+    summary = {
+        "scene": scene.name, "fingerprint": scene.fingerprint, "checker": kind, "train_samples": n_train,
+        "occupancy": train.occupancy, "accuracy": c.accuracy, "tpr": c.tpr, "tnr": c.tnr,
+        "per_config_us": timing["per_config_us"], "model_trained_now": trained, "data_s": t_data, "train_s": t_train,
+        "found": result.exact, "planning_s": result.planning_seconds, "verified": verified,
+        "waypoints": len(result.waypoints), "total_s": time.perf_counter() - t0,
+    }
+    gt.close()
+    return DemoResult(summary, path_file, html_file)
