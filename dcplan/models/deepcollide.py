@@ -21,6 +21,7 @@ folded tensors never require grad).
 from __future__ import annotations
 
 import math
+import os
 import time
 from dataclasses import dataclass
 from typing import Any
@@ -52,7 +53,7 @@ class DeepCollideHyperparameters:
     validation_fraction: float = 0.05
     patience: int = 10  # epochs without a better validation loss before stopping (0: never)
     ema: float = 0.0  # decay of an exponential moving average of the weights (0: off, paper)
-    threads: int = 0  # torch threads while training (0: all cores)
+    threads: int = 0  # torch threads for training and batched inference (0: auto, see auto_threads)
     seed: int = 0
 
     def validate(self, owner: str) -> None:
@@ -74,6 +75,23 @@ class DeepCollideHyperparameters:
         for name, ok, expected in checks:
             if not ok:
                 raise ModelError(f"{owner} hyperparameter {name}: expected {expected}, got {getattr(self, name)!r}")
+
+
+def auto_threads() -> int:
+    """All cores, less those other processes keep busy (1-minute load average), at least 1.
+
+    On a shared machine torch's threads wait on each other at every barrier while another
+    process holds a core; one thread is then several times faster than two (measured here:
+    2 epochs on 8,000 samples, 4-8 s on one thread vs 18-34 s on two at load average 8).
+    """
+    from ..groundtruth import default_workers
+
+    cores = default_workers()
+    try:
+        load = os.getloadavg()[0]
+    except (AttributeError, OSError):  # pragma: no cover - not on Linux
+        return cores
+    return max(1, min(cores, int(round(cores - max(0.0, load - 1.0)))))
 
 
 class DeepCollideNet(nn.Module):
@@ -221,6 +239,7 @@ class DeepCollide(CollisionModel):
         super().__init__(scene, threshold=threshold, **hyperparameters)
         self.net_: DeepCollideNet | None = None
         self._folded: _Folded | None = None
+        self._auto, self._threads_at = 1, -math.inf
 
     def _new_net(self) -> DeepCollideNet:
         hp = self.hp
@@ -230,10 +249,8 @@ class DeepCollide(CollisionModel):
 
     def _fit(self, x: NDArray[np.float64], y: NDArray[np.bool_], dataset: Any, progress: bool = False) -> dict[str, Any]:
         hp = self.hp
-        from ..groundtruth import default_workers
-
         threads_before = torch.get_num_threads()
-        torch.set_num_threads(hp.threads or default_workers())
+        torch.set_num_threads(hp.threads or auto_threads())
         try:
             return self._train(x, y, progress)
         finally:
@@ -340,13 +357,29 @@ class DeepCollide(CollisionModel):
 
     # ----------------------------------------------------------------- inference
 
+    def _threads(self) -> int:
+        """Threads for batched inference: ``threads``, or :func:`auto_threads` (re-read each second)."""
+        if self.hp.threads:
+            return self.hp.threads
+        now = time.monotonic()
+        if now - self._threads_at > 1.0:
+            self._auto, self._threads_at = auto_threads(), now
+        return self._auto
+
     def _score_features(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
         assert self._folded is not None
         xt = torch.from_numpy(np.ascontiguousarray(x, dtype=np.float32))
         out = np.empty(len(x), dtype=np.float64)
-        with torch.inference_mode():
-            for lo in range(0, len(x), CHUNK):
-                out[lo : lo + CHUNK] = self._folded.run(xt[lo : lo + CHUNK]).numpy()
+        before, want = torch.get_num_threads(), self._threads()
+        if want != before:
+            torch.set_num_threads(want)
+        try:
+            with torch.inference_mode():
+                for lo in range(0, len(x), CHUNK):
+                    out[lo : lo + CHUNK] = self._folded.run(xt[lo : lo + CHUNK]).numpy()
+        finally:
+            if want != before:
+                torch.set_num_threads(before)
         return out
 
     def _score_one(self, x: NDArray[np.float64]) -> float:
