@@ -1,0 +1,31 @@
+"""The main job end to end: label, train (then reuse the cache), plan, verify, write path and replay."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from dcplan.demo import run_demo
+from dcplan.groundtruth import GroundTruth
+from dcplan.pathfile import load_path
+
+
+@pytest.mark.slow
+def test_demo_end_to_end_and_model_cache(demo_scene, tmp_path, monkeypatch):
+    monkeypatch.setenv("DCPLAN_CACHE", str(tmp_path / "cache"))
+    r = run_demo(demo_scene, out=tmp_path / "out", n_train=2500, n_test=500, time_limit=5.0, log=lambda *a: None)
+    s = r.summary
+    assert s["model_trained_now"] and s["found"] and s["verified"]
+    assert s["accuracy"] > max(s["occupancy"], 1 - s["occupancy"])  # beats the majority class
+    data = json.loads(r.path_file.read_text())
+    assert data["fingerprint"] == demo_scene.fingerprint and data["verification"]["valid"] is True
+    w = load_path(r.path_file, demo_scene)
+    np.testing.assert_allclose(w[0], data["start"])
+    np.testing.assert_allclose(w[-1], data["goal"])
+    assert not GroundTruth(demo_scene).check(w).any()
+    assert r.html_file is not None and r.html_file.stat().st_size > 100_000
+    again = run_demo(demo_scene, out=tmp_path / "out2", n_train=2500, n_test=500, html=False, log=lambda *a: None)
+    assert not again.summary["model_trained_now"]
+    assert again.summary["accuracy"] == s["accuracy"]
