@@ -51,6 +51,10 @@ from dcplan.scene import Scene, load_scene
 #: machine the slower passes measure the other processes.
 REPEATS = 5
 
+#: The staged motion check measured beside the one-call check: the edge's end state first, then
+#: the rest (the same answer; invalid edges mostly stop after the first state).
+STAGED = (1,)
+
 PAPER = {"L": 12, "sigma": 1.0, "beta": 1.0, "width": 256}
 FAST = {"L": 12, "sigma": 1.0, "beta": 1.0, "width": 64}
 #: Fastron FK: the authors' gamma and support budget; beta 1 (their example's beta 100 calls most of
@@ -113,10 +117,11 @@ def random_edges(scene: Scene, n: int, seed: int) -> list[tuple[np.ndarray, np.n
     return out
 
 
-def motion_us(scene: Scene, checker: Any, edges: list[tuple[np.ndarray, np.ndarray]]) -> dict[str, float]:
+def motion_us(scene: Scene, checker: Any, edges: list[tuple[np.ndarray, np.ndarray]],
+              stages: tuple[int, ...] = ()) -> dict[str, float]:
     """Microseconds per interpolated state through the batched validator, and the direct cost."""
     js = JointSpace(scene)
-    inst = install(js, checker)
+    inst = install(js, checker, stages=stages)
     pairs = [(js.state(a), js.state(b)) for a, b in edges]
     for s1, s2 in pairs[:3]:
         js.si.checkMotion(s1, s2)
@@ -129,8 +134,9 @@ def motion_us(scene: Scene, checker: Any, edges: list[tuple[np.ndarray, np.ndarr
         elapsed = min(elapsed, time.perf_counter() - t0)
     states = inst.counts.motion_states
     out = {"us_per_state": elapsed / states * 1e6, "states_per_edge": states / len(pairs),
-           "edges": len(pairs)}
-    if not inst.motion.sequential:
+           "edges": len(pairs), "us_per_motion": elapsed / len(pairs) * 1e6,
+           "invalid_fraction": inst.counts.invalid_motions / inst.counts.motions}
+    if not inst.motion.sequential and not stages:
         batches = [inst.motion.edge_states(s1, s2) for s1, s2 in pairs]
         checker.check(batches[0])
         direct = big_s = float("inf")
@@ -223,7 +229,16 @@ def main(argv: list[str] | None = None) -> int:
         row["single_state_us"] = single_state_us(scene, c, n, args.seed)
         row["motion"] = motion_us(scene, c, random_edges(scene, args.edges if name != "groundtruth" else min(args.edges, 60), args.seed))
         rows[name] = row
-        log(f"  {name}: single {row['single_state_us']:.1f} us, motion {row['motion']['us_per_state']:.2f} us/state")
+        log(f"  {name}: single {row['single_state_us']:.1f} us, motion {row['motion']['us_per_state']:.2f} us/state, "
+            f"{row['motion']['us_per_motion']:.0f} us/motion")
+        if name != "groundtruth":
+            staged = {k: v for k, v in row.items() if k != "motion"}
+            staged["checker"] = f"{name} staged{STAGED}"
+            staged["stages"] = STAGED
+            staged["motion"] = motion_us(scene, c, random_edges(scene, args.edges, args.seed), STAGED)
+            rows[staged["checker"]] = staged
+            log(f"  {staged['checker']}: motion {staged['motion']['us_per_state']:.2f} us/state, "
+                f"{staged['motion']['us_per_motion']:.0f} us/motion")
 
     bridge = bridge_overhead(scene, random_edges(scene, args.edges, args.seed), args.seed)
     log(f"  bridge alone (a checker that costs nothing): {bridge['single_state_us']:.2f} us per isValid, "
@@ -232,10 +247,13 @@ def main(argv: list[str] | None = None) -> int:
     rng = np.random.default_rng(args.seed)
     learned = [c for k, c in checkers.items() if k != "groundtruth"]
     pairs = [random_query(scene, rng, gt, *learned) for _ in range(args.pairs)]
-    for name, c in checkers.items():
+    for name, row in rows.items():
+        c = checkers[name.split(" ")[0]]
+        stages = tuple(row.get("stages", ()))
         times, solved, valid = [], 0, 0
         for i, (a, b) in enumerate(pairs):
-            r = plan(scene, c, a, b, time=args.time, seed=args.seed + i, simplify=False, interpolate=False, name=name)
+            r = plan(scene, c, a, b, time=args.time, seed=args.seed + i, simplify=False, interpolate=False,
+                     name=name, stages=stages)
             times.append(r.planning_seconds if r.exact else args.time)
             solved += r.exact
             if r.exact:
@@ -281,11 +299,12 @@ def markdown(meta: dict[str, Any], rows: dict[str, dict[str, Any]]) -> str:
         ),
         "",
         (
-            "| checker | accuracy | TPR | TNR | single state (us, via OMPL) | motion (us / interpolated state) "
+            "| checker | accuracy | TPR | TNR | single state (us, via OMPL) | motion (us / checkMotion) "
+            "| motion (us / interpolated state) "
             "| model alone, same batches (us/state) | model alone, batch 5000 (us/state) | validator overhead "
             f"| RRTConnect median (s, {meta['pairs']} pairs) | solved | GT-valid | speed-up vs GT |"
         ),
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name, r in rows.items():
         m = r["motion"]
@@ -296,7 +315,8 @@ def markdown(meta: dict[str, Any], rows: dict[str, dict[str, Any]]) -> str:
               if "overhead_vs_same_batches" in m else "-")
         rc = r["rrtconnect"]
         lines.append(
-            f"| {name} | {acc[0]} | {acc[1]} | {acc[2]} | {r['single_state_us']:.1f} | {m['us_per_state']:.2f} "
+            f"| {name} | {acc[0]} | {acc[1]} | {acc[2]} | {r['single_state_us']:.1f} | {m['us_per_motion']:.0f} "
+            f"({100 * m['invalid_fraction']:.0f} % invalid) | {m['us_per_state']:.2f} "
             f"({m['states_per_edge']:.0f} states/edge) | {same} | {big} | {ov} | {rc['median_s']:.3f} | "
             f"{rc['solved']}/{rc['pairs']} | {rc['valid_under_ground_truth']}/{rc['solved']} | "
             f"{r['rrtconnect_speedup_vs_gt']:.1f}x |"

@@ -115,8 +115,10 @@ def test_preset_errors(tmp_path):
 def test_motion_validator_matches_discrete(demo_scene, gt):
     """Same answer as OMPL's DiscreteMotionValidator at the same resolution, on random edges."""
     batched, sequential, discrete = JointSpace(demo_scene), JointSpace(demo_scene), JointSpace(demo_scene)
+    staged = JointSpace(demo_scene)
     b = install(batched, gt, sequential=False)
     s = install(sequential, gt, sequential=True)
+    st = install(staged, gt, sequential=False, stages=(1, 4))
     counts = CheckCounts()
     discrete.si.setStateValidityChecker(discrete.keep(CheckerValidity(discrete, gt, counts)))
     discrete.si.setup()  # default motion validator: OMPL's discrete one
@@ -125,14 +127,16 @@ def test_motion_validator_matches_discrete(demo_scene, gt):
     for _ in range(40):
         a = random_free_configuration(demo_scene, rng, gt)
         e = np.clip(a + rng.normal(0.0, 0.4, demo_scene.dof), demo_scene.lower, demo_scene.upper)
-        r = [js.si.checkMotion(js.state(a), js.state(e)) for js in (batched, sequential, discrete)]
-        assert r[0] == r[1] == r[2]
+        r = [js.si.checkMotion(js.state(a), js.state(e)) for js in (batched, sequential, discrete, staged)]
+        assert r[0] == r[1] == r[2] == r[3]
         answers.append(r[2])
     assert 5 <= sum(answers) <= 35  # both kinds of edge were tried
     # the sequential walk visits exactly the states the discrete validator visits
     assert s.counts.motion_states == counts.states
     assert b.counts.motion_states >= counts.states and b.counts.motions == 40
-    assert b.counts.invalid_motions == 40 - sum(answers)
+    assert b.counts.invalid_motions == st.counts.invalid_motions == 40 - sum(answers)
+    # staged batches stop early on invalid edges: between the sequential walk and the full batches
+    assert s.counts.motion_states <= st.counts.motion_states < b.counts.motion_states
 
 
 # --------------------------------------------------------------------------- plan()

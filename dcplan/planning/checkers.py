@@ -162,6 +162,11 @@ class BatchedMotionValidator(ob.MotionValidator):
         sequential: walk the states one by one in the discrete validator's order and stop at the
             first collision (the right choice for ground truth, whose batch is a loop anyway).
             Default: sequential for ground truth, batched otherwise.
+        stages: sizes of leading batches taken in the discrete validator's (coarse-to-fine) order
+            before one batch of all remaining states; the check stops after the first batch with a
+            collision. ``()`` (default): the whole edge in one call. ``(1,)``: the edge's end
+            state first (most invalid motions end in collision), then the rest. The answer is the
+            same either way; only the number of calls and of states checked changes.
     """
 
     def __init__(
@@ -171,6 +176,7 @@ class BatchedMotionValidator(ob.MotionValidator):
         counts: CheckCounts | None = None,
         recorder: Recorder | None = None,
         sequential: bool | None = None,
+        stages: tuple[int, ...] = (),
     ) -> None:
         super().__init__(js.si)
         self.dof = js.dof
@@ -181,6 +187,9 @@ class BatchedMotionValidator(ob.MotionValidator):
         self.sequential = is_exact(checker) if sequential is None else bool(sequential)
         self._check = checker.check
         self._one = single_state_function(checker)
+        if any(int(k) < 1 for k in stages):
+            raise ValueError(f"stages: expected sizes >= 1, got {stages}")
+        self.stages = tuple(int(k) for k in stages)
 
     def edge_states(self, s1: Any, s2: Any) -> NDArray[np.float64]:
         """The states (n, dof) this validator checks for the motion s1 -> s2."""
@@ -199,6 +208,21 @@ class BatchedMotionValidator(ob.MotionValidator):
                 if self.recorder is not None:
                     self.recorder.add(q[i - 1], hit)
                 if hit:
+                    valid = False
+                    break
+        elif self.stages and len(q) > 1:
+            order = np.asarray(bisection_order(len(q))) - 1
+            valid, lo = True, 0
+            for size in (*self.stages, len(q)):
+                chunk = q[order[lo : lo + size]]
+                if len(chunk) == 0:
+                    break
+                hits = np.asarray(self._check(chunk), dtype=bool)
+                self.counts.motion_states += len(chunk)
+                if self.recorder is not None:
+                    self.recorder.add(chunk, hits)
+                lo += size
+                if hits.any():
                     valid = False
                     break
         else:
@@ -227,6 +251,7 @@ def install(
     checker: Any,
     record: bool = False,
     sequential: bool | None = None,
+    stages: tuple[int, ...] = (),
 ) -> Installed:
     """Install a validity checker and a batched motion validator backed by ``checker`` on ``js.si``.
 
@@ -235,7 +260,7 @@ def install(
     counts = CheckCounts()
     recorder = Recorder(js.dof) if record else None
     validity = js.keep(CheckerValidity(js, checker, counts, recorder))
-    motion = js.keep(BatchedMotionValidator(js, checker, counts, recorder, sequential))
+    motion = js.keep(BatchedMotionValidator(js, checker, counts, recorder, sequential, stages))
     js.si.setStateValidityChecker(validity)
     js.si.setMotionValidator(motion)
     js.si.setup()

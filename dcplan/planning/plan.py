@@ -159,6 +159,7 @@ def plan(
     name: str | None = None,
     segment_fraction: float | None = None,
     stop_on_first: bool = False,
+    stages: tuple[int, ...] = (),
 ) -> PlanResult:
     """Plan from ``start`` to ``goal`` (each (dof,) radians) with ``checker`` inside OMPL.
 
@@ -173,6 +174,8 @@ def plan(
         segment_fraction: overrides the preset's ``longest_valid_segment_fraction``.
         stop_on_first: stop as soon as an exact solution exists (optimising planners included);
             ``time`` stays the upper limit.
+        stages: leading batch sizes of the motion validator (see
+            :class:`~dcplan.planning.checkers.BatchedMotionValidator`); ``()``: one call per edge.
 
     Raises:
         ConfigurationError: start or goal has the wrong length or lies outside the limits.
@@ -196,7 +199,7 @@ def plan(
 
     seed_ompl(seed)
     js = JointSpace(scene, segment_fraction or preset.segment_fraction)
-    inst = install(js, checker, record=record)
+    inst = install(js, checker, record=record, stages=stages)
     pdef = js.keep(ob.ProblemDefinition(js.si))
     s0, s1 = js.keep(js.state(q0)), js.keep(js.state(q1))
     pdef.setStartAndGoalStates(s0, s1)
