@@ -120,6 +120,13 @@ def test_cli_learned_repair_and_harvest_trains(demo_scene, gt, model_file, tmp_p
     m = DeepCollide(demo_scene, **{**SMALL, "epochs": 3}).fit(mixed)
     assert m.fitted and m.collides(ds.q[:10]).shape == (10,)
     assert DeepCollide(demo_scene, **{**SMALL, "epochs": 2}).fit(ds).fitted
+    uniform = tmp_path / "u.npz"
+    sample_uniform(demo_scene, 300, seed=2, workers=1).save(uniform)
+    trained = tmp_path / "mixed.safetensors"
+    assert main(["train", "--data", str(uniform), str(harvested), "--model", "deepcollide", "--set", "epochs=2",
+                 "--set", "width=16", "--set", "L=2", "--quiet", "-o", str(trained)]) == 0
+    assert f"({300 + len(ds)} samples)" in capsys.readouterr().out
+    assert load_model(trained, demo_scene).fitted
 
 
 def test_harvest_with_learned_checker_labels_afterwards(demo_scene, gt, model, tmp_path):
