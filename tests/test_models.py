@@ -171,14 +171,6 @@ def test_seeded_training_is_reproducible(demo_scene, data):
     assert not np.array_equal(a, c)
 
 
-def test_weight_average_option(demo_scene, data):
-    small = data[0].subset(slice(0, 800))
-    kw = {"L": 4, "width": 16, "epochs": 3, "threads": 1, "seed": 1}
-    a = DeepCollide(demo_scene, **kw).fit(small).score(data[1].q)
-    b = DeepCollide(demo_scene, ema=0.9, **kw).fit(small).score(data[1].q)
-    assert np.all(np.isfinite(b)) and not np.array_equal(a, b)
-
-
 def test_early_stopping(demo_scene, data):
     m = DeepCollide(demo_scene, L=4, width=16, epochs=50, patience=2, lr=0.3, threads=1).fit(data[0].subset(slice(0, 600)))
     s = m.training_summary_

@@ -51,8 +51,7 @@ class DeepCollideHyperparameters:
     lr_min: float = 1e-7
     weight_decay: float = 0.0
     validation_fraction: float = 0.05
-    patience: int = 10  # epochs without a better validation loss before stopping (0: never)
-    ema: float = 0.0  # decay of an exponential moving average of the weights (0: off, paper)
+    patience: int = 20  # epochs without a better validation loss before stopping (0: never)
     threads: int = 0  # torch threads for training and batched inference (0: auto, see auto_threads)
     seed: int = 0
 
@@ -69,7 +68,6 @@ class DeepCollideHyperparameters:
             ("weight_decay", self.weight_decay >= 0, "a number >= 0"),
             ("validation_fraction", 0 < self.validation_fraction < 1, "a number in (0, 1)"),
             ("patience", self.patience >= 0, "an integer >= 0"),
-            ("ema", 0.0 <= self.ema < 1.0, "a number in [0, 1)"),
             ("threads", self.threads >= 0, "an integer >= 0"),
         ]
         for name, ok, expected in checks:
@@ -267,11 +265,6 @@ class DeepCollide(CollisionModel):
             raise ModelError(f"deepcollide: need at least {n_val + 2} samples for a validation split, got {len(x)}")
         val_idx, fit_idx = perm[:n_val], perm[n_val:]
         net = self._new_net()
-        # With ema > 0, validation and the kept state use an averaged copy of the weights.
-        avg = self._new_net() if hp.ema > 0 else None
-        if avg is not None:
-            avg.load_state_dict(net.state_dict())
-            avg_params, net_params = list(avg.parameters()), list(net.parameters())
         xt = torch.from_numpy(x.astype(np.float32))
         yt = torch.from_numpy(np.where(y, 1.0, -1.0).astype(np.float32))
         with torch.no_grad():
@@ -309,26 +302,18 @@ class DeepCollide(CollisionModel):
                     opt.zero_grad(set_to_none=True)
                     loss.backward()
                     opt.step()
-                    if avg is not None:
-                        with torch.no_grad():
-                            torch._foreach_lerp_(avg_params, net_params, 1.0 - hp.ema)
                     sched.step()
                     run_loss += loss.item() * len(idx)
-                judge = net
-                if avg is not None:
-                    for b_avg, b_net in zip(avg.buffers(), net.buffers()):
-                        b_avg.copy_(b_net)  # BatchNorm statistics are running averages already
-                    judge = avg
-                judge.eval()
+                net.eval()
                 with torch.inference_mode():
-                    out_val = judge.forward_encoded(enc_val)
+                    out_val = net.forward_encoded(enc_val)
                     val_loss = float(weighted_l1(out_val, y_val))
                     val_acc = float(((out_val > 0) == (y_val > 0)).float().mean())
                 rec = {"epoch": epoch + 1, "loss": run_loss / n_fit, "val_loss": val_loss, "val_accuracy": val_acc}
                 history.append(rec)
                 if val_loss < best_loss:
                     best_loss, best_epoch = val_loss, epoch + 1
-                    best_state = {k: v.detach().clone() for k, v in judge.state_dict().items()}
+                    best_state = {k: v.detach().clone() for k, v in net.state_dict().items()}
                 if bar is not None:
                     bar.set_postfix(loss=f"{rec['loss']:.4f}", val_loss=f"{val_loss:.4f}", val_acc=f"{100 * val_acc:.1f}%")
                     bar.update(1)
