@@ -17,7 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .scene import Scene
-from .world import World
+from .world import World, quiet_pybullet_import
 
 BASE = -1  # PyBullet's link index of a body's base
 
@@ -118,17 +118,7 @@ _worker: GroundTruth | None = None
 
 def _init_worker(scene: Scene) -> None:
     global _worker
-    # pybullet prints its build time on import, straight to the C streams: keep it off the terminal.
-    saved = [os.dup(1), os.dup(2)]
-    try:
-        with open(os.devnull, "w") as devnull:
-            os.dup2(devnull.fileno(), 1)
-            os.dup2(devnull.fileno(), 2)
-            import pybullet  # noqa: F401
-    finally:
-        for fd, copy in zip((1, 2), saved):
-            os.dup2(copy, fd)
-            os.close(copy)
+    quiet_pybullet_import()
     _worker = GroundTruth(scene)
 
 
@@ -182,7 +172,7 @@ class LabelPool:
         self._pool.terminate()
         self._pool.join()
 
-    def __enter__(self) -> "LabelPool":
+    def __enter__(self) -> LabelPool:
         return self
 
     def __exit__(self, *exc: object) -> None:

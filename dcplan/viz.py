@@ -44,6 +44,7 @@ from .kinematics import Kinematics
 from .scene import Scene
 from .transforms import homogeneous, matrix_from_euler, matrix_from_quat
 from .urdf import load_chain
+from .world import quiet_pybullet_import
 
 #: Arm colours (0xRRGGBB), cycled in scene order. None is red-like: red means "in collision".
 ARM_COLORS = (0x2F6FD6, 0x2CA02C, 0x8E5CC7, 0x13A8B8, 0xD45AB0, 0x6B8E23, 0x1F3F8F, 0x9C7A2C)
@@ -162,7 +163,7 @@ def link_collisions(scene: Scene, frames: NDArray[np.float64]) -> NDArray[np.boo
     """(F, arms, links) bool: which links collide in each of ``frames`` (F, dof), by ground truth."""
     from .groundtruth import GroundTruth
 
-    _quiet_pybullet_import()
+    quiet_pybullet_import()
     n_links = len(load_chain(scene.robot.urdf).links)
     out = np.zeros((len(frames), len(scene.arms), n_links), dtype=bool)
     gt = GroundTruth(scene)
@@ -173,27 +174,6 @@ def link_collisions(scene: Scene, frames: NDArray[np.float64]) -> NDArray[np.boo
     finally:
         gt.close()
     return out
-
-
-def _quiet_pybullet_import() -> None:
-    """Import pybullet without its build-time banner on the user's terminal (fds 1 and 2)."""
-    import os
-    import sys
-
-    if "pybullet" in sys.modules:
-        return
-    sys.stdout.flush()
-    sys.stderr.flush()
-    saved = [os.dup(1), os.dup(2)]
-    try:
-        with open(os.devnull, "w") as devnull:
-            os.dup2(devnull.fileno(), 1)
-            os.dup2(devnull.fileno(), 2)
-            import pybullet  # noqa: F401
-    finally:
-        for fd, copy in zip((1, 2), saved):
-            os.dup2(copy, fd)
-            os.close(copy)
 
 
 def _quat_xyzw(r: NDArray[np.float64]) -> NDArray[np.float64]:

@@ -16,6 +16,27 @@ from .transforms import quat_from_euler
 from .urdf import resolve
 
 
+def quiet_pybullet_import() -> None:
+    """Import pybullet without its build-time banner on the terminal (it writes to fds 1 and 2)."""
+    import os
+    import sys
+
+    if "pybullet" in sys.modules:
+        return
+    sys.stdout.flush()
+    sys.stderr.flush()
+    saved = [os.dup(1), os.dup(2)]
+    try:
+        with open(os.devnull, "w") as devnull:
+            os.dup2(devnull.fileno(), 1)
+            os.dup2(devnull.fileno(), 2)
+            import pybullet  # noqa: F401
+    finally:
+        for fd, copy in zip((1, 2), saved):
+            os.dup2(copy, fd)
+            os.close(copy)
+
+
 @dataclass
 class World:
     """PyBullet bodies for a scene. Create with :meth:`build`; call :meth:`close` when done."""
@@ -28,7 +49,8 @@ class World:
     joints: list[int]  # movable joint indices of one arm (same for every arm)
 
     @classmethod
-    def build(cls, scene: Scene) -> "World":
+    def build(cls, scene: Scene) -> World:
+        quiet_pybullet_import()
         import pybullet as p
         import pybullet_data
 
