@@ -28,7 +28,6 @@ read them with the load average printed beside them.
 from __future__ import annotations
 
 import argparse
-import hashlib
 import json
 import os
 import platform
@@ -40,7 +39,6 @@ from typing import Any
 
 import numpy as np
 
-from dcplan.cache import cache_dir, cached_uniform
 from dcplan.dataset import sample_uniform
 from dcplan.files import atomic_write_text
 from dcplan.groundtruth import GroundTruth
@@ -64,23 +62,18 @@ FASTRON = {"gamma": 10.0, "beta": 1.0, "max_support_points": 3000, "max_updates"
 
 def model_for(kind: str, settings: dict[str, Any], scene: Scene, path: str | None, n_train: int,
               seed: int, log: Any) -> Any:
-    """A trained model: loaded from ``path``, from the cache, or trained now and cached."""
-    from dcplan.models import load_model, train_model
+    """A trained model: loaded from ``path``, else from the cache (trained and cached on a miss)."""
+    from dcplan.cache import cached_model, model_path
+    from dcplan.models import load_model
 
     if path:
         return load_model(path, scene)
-    key = hashlib.sha256(json.dumps([kind, settings, n_train, seed], sort_keys=True).encode()).hexdigest()[:12]
-    cached = cache_dir() / "models" / f"{scene.fingerprint}-{kind}-{key}.safetensors"
-    if cached.exists():
-        log(f"  {kind} {settings}: cached {cached}")
-        return load_model(cached, scene)
-    ds = cached_uniform(scene, n_train, seed)
-    log(f"  training {kind} {settings} on {len(ds)} samples ...")
+    where = model_path(scene, kind, n_train, seed, settings)
+    if not where.exists():
+        log(f"  training {kind} {settings} on {n_train} uniform samples ...")
     t0 = time.perf_counter()
-    model = train_model(kind, scene, ds, settings)
-    log(f"  trained in {time.perf_counter() - t0:.1f} s -> {cached}")
-    cached.parent.mkdir(parents=True, exist_ok=True)
-    model.save(cached)
+    model, trained = cached_model(scene, kind, n_train, seed, settings)
+    log(f"  {kind} {settings}: {'trained in %.1f s' % (time.perf_counter() - t0) if trained else 'cached'} ({where})")
     return model
 
 
