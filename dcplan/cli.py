@@ -322,8 +322,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
         load_preset,
         plan,
         random_free_configuration,
-        repair,
-        verify_path,
+        verify_and_repair,
     )
     from .scene import load_scene
 
@@ -357,23 +356,17 @@ def cmd_plan(args: argparse.Namespace) -> int:
     verified: bool | None = None
     if verify and result.exact:
         res = args.verify_resolution or result.resolution * DEFAULT_VERIFY_FACTOR
-        c0 = gt.n_checked
-        v = verify_path(result.waypoints, gt, res)
-        info: dict[str, object] = {"resolution_rad": res, "planning_resolution_rad": result.resolution,
-                                   "initial": v.as_dict(), "repair": None}
-        verified = v.valid
+        chk = verify_and_repair(scene, result.waypoints, gt, res, do_repair=args.repair, time=args.time, seed=args.seed)
+        v = chk.verification
         state = "collision-free" if v.valid else f"IN COLLISION from segment {v.first_colliding_segment}"
         print(f"  ground truth at {res:.4f} rad ({v.states_checked} checks): {state}")
-        if args.repair and not v.valid:
-            w, rep = repair(scene, result.waypoints, gt, res, time=args.time, seed=args.seed)
-            result.waypoints = w
-            info["repair"] = rep.as_dict()
-            verified = rep.valid
+        if chk.repair is not None:
+            rep = chk.repair
             print(f"  repair: {rep.stretches_replanned} stretches replanned with ground truth in {rep.seconds:.2f} s "
                   f"({rep.ground_truth_checks} checks): {'collision-free' if rep.valid else 'STILL IN COLLISION'}")
-        info["valid"] = verified
-        info["ground_truth_checks"] = gt.n_checked - c0
-        result.verification = info
+        result.waypoints = chk.waypoints
+        result.verification = chk.as_dict(result.resolution)
+        verified = chk.valid
     data = result.to_json()
     data["checker"] = label
     atomic_write_text(args.output, json.dumps(data, indent=1) + "\n")

@@ -53,7 +53,7 @@ def run_demo(
     log: Any = print,
 ) -> DemoResult:
     """Run the main job on ``scene``; write ``out/path.json`` and ``out/replay.html``."""
-    from .planning import DEFAULT_VERIFY_FACTOR, plan, random_query, repair, set_ompl_log_level, verify_path
+    from .planning import DEFAULT_VERIFY_FACTOR, plan, random_query, set_ompl_log_level, verify_and_repair
 
     set_ompl_log_level("error")
     out = Path(out)
@@ -82,23 +82,18 @@ def run_demo(
     log(f"      {result.status.lower()} in {result.planning_seconds:.3f} s (+{result.simplify_seconds:.3f} s simplifying); "
         f"{result.counts.states} states and {result.counts.motions} motions checked by the model")
     verified = False
-    info: dict[str, Any] = {}
     if result.exact:
-        res = result.resolution * DEFAULT_VERIFY_FACTOR
-        v = verify_path(result.waypoints, gt, res)
-        info = {"resolution_rad": res, "planning_resolution_rad": result.resolution, "initial": v.as_dict(), "repair": None}
-        verified = v.valid
-        log(f"[5/5] ground-truth verification at {res:.4f} rad ({v.states_checked} checks, {v.seconds:.2f} s): "
-            f"{'collision-free' if v.valid else f'in collision from segment {v.first_colliding_segment}; repairing'}")
-        if not v.valid:
-            w, rep = repair(scene, result.waypoints, gt, res, time=time_limit, seed=seed)
-            result.waypoints = w
-            info["repair"] = rep.as_dict()
-            verified = rep.valid
-            log(f"      repair: {rep.stretches_replanned} stretches replanned with ground truth in {rep.seconds:.2f} s: "
-                f"{'collision-free' if rep.valid else 'still in collision'}")
-        info["valid"] = verified
-    result.verification = info or None
+        chk = verify_and_repair(scene, result.waypoints, gt, result.resolution * DEFAULT_VERIFY_FACTOR,
+                                time=time_limit, seed=seed)
+        v = chk.verification
+        log(f"[5/5] ground-truth verification at {v.resolution:.4f} rad ({v.states_checked} checks, {v.seconds:.2f} s): "
+            f"{'collision-free' if v.valid else f'in collision from segment {v.first_colliding_segment}'}")
+        if chk.repair is not None:
+            log(f"      repair: {chk.repair.stretches_replanned} stretches replanned with ground truth in "
+                f"{chk.repair.seconds:.2f} s: {'collision-free' if chk.valid else 'still in collision'}")
+        result.waypoints = chk.waypoints
+        result.verification = chk.as_dict(result.resolution)
+        verified = chk.valid
     out.mkdir(parents=True, exist_ok=True)
     path_file = out / "path.json"
     atomic_write_text(path_file, json.dumps(result.to_json(), indent=1) + "\n")

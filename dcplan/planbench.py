@@ -76,8 +76,7 @@ def run_plan_benchmark(
     progress: bool = True,
 ) -> list[dict[str, Any]]:
     """Run the benchmark and (with ``out_dir``) write every output; return the run rows."""
-    from .planning import DEFAULT_VERIFY_FACTOR, JointSpace, load_preset, plan, repair as repair_path
-    from .planning import set_ompl_log_level, verify_path
+    from .planning import DEFAULT_VERIFY_FACTOR, JointSpace, load_preset, plan, set_ompl_log_level, verify_and_repair
 
     set_ompl_log_level("error")
     factor = DEFAULT_VERIFY_FACTOR if verify_factor is None else verify_factor
@@ -102,7 +101,7 @@ def run_plan_benchmark(
                 for run in range(runs):
                     run_seed = seed + 1000 * k + run
                     row = _one_run(scene, entry, exact_checker, preset, problems.starts[k], problems.goals[k],
-                                   time, run_seed, gt, resolution, repair, repair_time, plan, verify_path, repair_path)
+                                   time, run_seed, gt, resolution, repair, repair_time, plan, verify_and_repair)
                     row.update(problem=k, run=run)
                     paths.append({"checker": entry.name, "preset": preset.name, "problem": k, "run": run,
                                   "verified": bool(row["success"]), "resolution_rad": resolution,
@@ -122,7 +121,7 @@ def run_plan_benchmark(
 
 
 def _one_run(scene, entry, exact_checker, preset, start, goal, time, seed, gt, resolution, do_repair, repair_time,
-             plan, verify_path, repair_path) -> dict[str, Any]:  # type: ignore[no-untyped-def]
+             plan, verify_and_repair) -> dict[str, Any]:  # type: ignore[no-untyped-def]
     row: dict[str, Any] = {
         "checker": entry.name, "preset": preset.name, "seed": seed,
         "threshold": "" if entry.threshold is None else entry.threshold,
@@ -147,18 +146,13 @@ def _one_run(scene, entry, exact_checker, preset, start, goal, time, seed, gt, r
     row["status"] = "exact solution" if r.exact else ("approximate solution" if r.found else "timeout")
     if r.exact:
         row["found"] = True
-        w = r.waypoints
-        v = verify_path(w, gt, resolution)
-        row.update(verify_s=v.seconds, gt_checks_verify=v.states_checked, gt_valid=v.valid)
-        if not v.valid and do_repair:
-            try:
-                w2, rep = repair_path(scene, w, gt, resolution, time=repair_time, seed=seed)
-                row.update(repair_s=rep.seconds, gt_checks_repair=rep.ground_truth_checks, repaired=rep.valid)
-                if rep.valid:
-                    w = w2
-            except PlanningError:
-                pass
-        row["success"] = bool(row["gt_valid"] or row["repaired"])
+        chk = verify_and_repair(scene, r.waypoints, gt, resolution, do_repair, repair_time, seed)
+        v = chk.verification
+        row.update(verify_s=v.seconds, gt_checks_verify=v.states_checked, gt_valid=v.valid, success=chk.valid)
+        if chk.repair is not None:
+            row.update(repair_s=chk.repair.seconds, gt_checks_repair=chk.repair.ground_truth_checks,
+                       repaired=chk.repair.valid)
+        w = chk.waypoints
         row["length_rad"] = float(np.linalg.norm(np.diff(w, axis=0), axis=1).sum()) if len(w) > 1 else 0.0
         row["waypoints"] = len(w)
         row["_final"] = np.asarray(w).tolist()

@@ -24,7 +24,15 @@ from .plan import (
 )
 from .presets import DEFAULT_PRESET, PLANNERS, Preset, available_presets, load_preset
 from .space import JointSpace, interpolate_edge, segment_count
-from .verify import DEFAULT_VERIFY_FACTOR, RepairReport, Verification, repair, verify_path
+from .verify import (
+    DEFAULT_VERIFY_FACTOR,
+    Checked,
+    RepairReport,
+    Verification,
+    repair,
+    verify_and_repair,
+    verify_path,
+)
 
 __all__ = [
     "DEFAULT_PRESET",
@@ -32,6 +40,7 @@ __all__ = [
     "PLANNERS",
     "BatchedMotionValidator",
     "CheckCounts",
+    "Checked",
     "CheckerValidity",
     "HarvestReport",
     "JointSpace",
@@ -55,5 +64,6 @@ __all__ = [
     "segment_count",
     "set_ompl_log_level",
     "straight_line_collides",
+    "verify_and_repair",
     "verify_path",
 ]

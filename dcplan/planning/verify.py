@@ -223,3 +223,55 @@ def repair(
     report.ground_truth_checks = _counter(ground_truth) - c0
     report.seconds = _time.perf_counter() - t0
     return w, report
+
+
+@dataclass
+class Checked:
+    """A path after verification (and repair when asked and needed).
+
+    ``waypoints`` is the repaired path when repair made it valid, else the input path; ``valid`` is
+    the final ground-truth verdict at ``verification.resolution``.
+    """
+
+    waypoints: NDArray[np.float64]
+    valid: bool
+    verification: Verification
+    repair: RepairReport | None
+
+    @property
+    def ground_truth_checks(self) -> int:
+        return self.verification.states_checked + (self.repair.ground_truth_checks if self.repair else 0)
+
+    def as_dict(self, planning_resolution: float | None = None) -> dict[str, Any]:
+        return {
+            "resolution_rad": self.verification.resolution,
+            "planning_resolution_rad": planning_resolution,
+            "initial": self.verification.as_dict(),
+            "repair": self.repair.as_dict() if self.repair else None,
+            "valid": self.valid,
+            "ground_truth_checks": self.ground_truth_checks,
+        }
+
+
+def verify_and_repair(
+    scene: Scene,
+    waypoints: Any,
+    ground_truth: Any,
+    resolution: float,
+    do_repair: bool = True,
+    time: float = 2.0,
+    seed: int = 0,
+) -> Checked:
+    """Verify a path densely with ground truth; with ``do_repair``, repair it when invalid.
+
+    A repair that cannot replan (PlanningError) leaves the path as it was, reported invalid.
+    """
+    w = np.asarray(waypoints, dtype=np.float64)
+    v = verify_path(w, ground_truth, resolution)
+    if v.valid or not do_repair:
+        return Checked(w, v.valid, v, None)
+    try:
+        w2, rep = repair(scene, w, ground_truth, resolution, time=time, seed=seed)
+    except PlanningError:
+        return Checked(w, False, v, RepairReport(attempted=True, valid=False))
+    return Checked(w2 if rep.valid else w, rep.valid, v, rep)
