@@ -42,7 +42,7 @@ from dcplan.scene import Scene, load_scene
 
 #: The paper's figures for DeepCollide at L=12, beta=1, sigma=1 (mean over the 3 scenes).
 PAPER_DC = {"accuracy": 88.0, "tpr": 90.1, "tnr": 82.5, "per_config_us_no_fk": 81.0, "train_s": 18.8}
-PAPER_DC_NOTE = "paper: inference on a Xeon Gold 5115 CPU, FK excluded; training on an RTX 2080 Ti GPU"
+PAPER_DC_NOTE = "inference on a Xeon Gold 5115 CPU, FK excluded; training on an RTX 2080 Ti GPU"
 DC_RECOMMENDED = {"L": 12, "beta": 1.0, "sigma": 1.0}
 FASTRON_RECOMMENDED = {"gamma": 10.0, "beta": 100.0, "max_support_points": 3000, "max_updates": 5000}
 
@@ -244,7 +244,7 @@ def markdown(rows: list[Row], aggs: list[dict[str, Any]], info: dict[str, Any], 
                          f"{p['tnr']} +- 8.1 | {p['train_s']} +- 0.8 (GPU) | - | {p['per_config_us_no_fk']} +- 92 | - |")
         if a["model"] == "fastron" and a["recommended"]:
             lines.append("| *paper* | fastron FK | plotted only (Fig. 4), no numbers in the text | | | | | | |")
-    lines += ["", f"Paper: {PAPER_DC_NOTE}.", ""]
+    lines += ["", f"Paper figures: {PAPER_DC_NOTE}.", ""]
     return "\n".join(lines)
 
 
