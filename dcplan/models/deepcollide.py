@@ -52,7 +52,7 @@ class DeepCollideHyperparameters:
     weight_decay: float = 0.0
     validation_fraction: float = 0.05
     patience: int = 20  # epochs without a better validation loss before stopping (0: never)
-    threads: int = 0  # torch threads for training and batched inference (0: auto, see auto_threads)
+    threads: int = 0  # torch threads (0: all cores; -1: auto_threads, faster on a busy machine)
     seed: int = 0
 
     def validate(self, owner: str) -> None:
@@ -68,7 +68,7 @@ class DeepCollideHyperparameters:
             ("weight_decay", self.weight_decay >= 0, "a number >= 0"),
             ("validation_fraction", 0 < self.validation_fraction < 1, "a number in (0, 1)"),
             ("patience", self.patience >= 0, "an integer >= 0"),
-            ("threads", self.threads >= 0, "an integer >= 0"),
+            ("threads", self.threads >= -1, "an integer >= -1"),
         ]
         for name, ok, expected in checks:
             if not ok:
@@ -248,7 +248,7 @@ class DeepCollide(CollisionModel):
     def _fit(self, x: NDArray[np.float64], y: NDArray[np.bool_], dataset: Any, progress: bool = False) -> dict[str, Any]:
         hp = self.hp
         threads_before = torch.get_num_threads()
-        torch.set_num_threads(hp.threads or auto_threads())
+        torch.set_num_threads(self._threads())
         try:
             return self._train(x, y, progress)
         finally:
@@ -343,9 +343,17 @@ class DeepCollide(CollisionModel):
     # ----------------------------------------------------------------- inference
 
     def _threads(self) -> int:
-        """Threads for batched inference: ``threads``, or :func:`auto_threads` (re-read each second)."""
-        if self.hp.threads:
+        """Torch threads: ``threads``; 0: all cores; -1: :func:`auto_threads` (re-read each second).
+
+        Training is bitwise reproducible for a given seed and thread count; -1 makes the count
+        depend on the machine's load.
+        """
+        if self.hp.threads > 0:
             return self.hp.threads
+        if self.hp.threads == 0:
+            from ..groundtruth import default_workers
+
+            return default_workers()
         now = time.monotonic()
         if now - self._threads_at > 1.0:
             self._auto, self._threads_at = auto_threads(), now
