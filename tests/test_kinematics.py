@@ -38,8 +38,21 @@ def test_batched_equals_single_and_root_is_base(pareto0):
     kin = Kinematics(pareto0)
     q = uniform_samples(pareto0, 1100, 1)  # more than one block
     feats = kin.features(q)
-    np.testing.assert_array_equal(kin.features(q[7]), feats[7])
+    np.testing.assert_allclose(kin.features(q[7]), feats[7], atol=1e-12)  # lean vs blocked path
     np.testing.assert_allclose(np.stack([kin.features(r) for r in q[:20]]), feats[:20], atol=1e-12)
     poses = kin.link_poses(q[:3])
     for a, arm in enumerate(pareto0.arms):
         np.testing.assert_allclose(poses[:, a, 0, :3, 3], np.broadcast_to(arm.base, (3, 3)), atol=1e-12)
+
+
+def test_lean_path_equals_batched_path(pareto0):
+    """Up to LEAN_MAX configurations take the 4x4 lean path; it must agree with the blocked path."""
+    from dcplan.kinematics import LEAN_MAX
+
+    kin = Kinematics(pareto0)
+    q = uniform_samples(pareto0, 40, 5)
+    big = kin.features(q)
+    assert LEAN_MAX >= 1
+    for i in range(0, 40, LEAN_MAX):
+        np.testing.assert_allclose(kin.features(q[i : i + LEAN_MAX]), big[i : i + LEAN_MAX], atol=1e-12)
+    np.testing.assert_allclose(kin.features_one(q[9]), big[9], atol=1e-12)

@@ -207,7 +207,7 @@ class CollisionModel(ABC):
         q = np.asarray(q, dtype=np.float64)
         if q.shape != (self.scene.dof,):
             raise ConfigurationError(f"q: expected shape ({self.scene.dof},), got {q.shape}")
-        return self._score_one(self.kinematics.features(q))
+        return self._score_one(self.kinematics.features_one(q))
 
     def collides_one(self, q: Any) -> bool:
         """True if one configuration (dof,) radians is in collision."""
