@@ -303,8 +303,21 @@ def load_checker(spec: str, scene: object, threshold: float | None = None) -> tu
             raise DcplanError("--threshold applies to a learned checker, not to groundtruth")
         return GroundTruth(scene), "groundtruth"  # type: ignore[arg-type]
     path = Path(spec)
+    if not path.exists() and spec.lower() in ("deepcollide", "fastron"):
+        from .cache import model_path
+        from .demo import DEMO_TRAIN, default_model
+
+        kind = spec.lower()
+        cached = model_path(scene, kind, DEMO_TRAIN, 0, {})  # type: ignore[arg-type]
+        if not cached.exists():
+            print(f"no cached {kind} model for {scene.name}: training one on {DEMO_TRAIN} uniform samples "  # type: ignore[attr-defined]
+                  f"(as dcplan demo does) -> {cached}", file=sys.stderr, flush=True)
+        model, _ = default_model(scene, kind, DEMO_TRAIN, progress=True)  # type: ignore[arg-type]
+        if threshold is not None:
+            model.threshold = float(threshold)
+        return model, f"{kind} ({cached})"
     if not path.exists():
-        raise DcplanError(f"--checker: {spec!r} is neither 'groundtruth' nor an existing model file")
+        raise DcplanError(f"--checker: {spec!r} is neither 'groundtruth', 'deepcollide', 'fastron' nor an existing model file")
     from .models import load_model
 
     model = load_model(path, scene)  # type: ignore[arg-type]
@@ -386,8 +399,9 @@ def cmd_plan(args: argparse.Namespace) -> int:
 def _register_plan(sub: argparse._SubParsersAction) -> None:
     pl = sub.add_parser("plan", help="plan a motion in OMPL with ground truth or a learned checker")
     pl.add_argument("--scene", required=True, help="short name or YAML file")
-    pl.add_argument("--checker", required=True, metavar="groundtruth|MODEL_FILE",
-                    help="'groundtruth' (PyBullet) or a model file from 'dcplan train'")
+    pl.add_argument("--checker", required=True, metavar="groundtruth|deepcollide|fastron|MODEL_FILE",
+                    help="'groundtruth' (PyBullet), a model file from 'dcplan train', or deepcollide/fastron: "
+                         "the cached model of 'dcplan demo' for this scene (trained on first use)")
     pl.add_argument("--preset", default="RRTConnect",
                     help="planner preset: a name in planners/ (RRTConnect, RRT, PRM, PRMstar, RRTstar, "
                          "BITstar, KPIECE1) or a YAML file in MoveIt's ompl_planning.yaml shape")

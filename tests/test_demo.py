@@ -29,3 +29,22 @@ def test_demo_end_to_end_and_model_cache(demo_scene, tmp_path, monkeypatch):
     again = run_demo(demo_scene, out=tmp_path / "out2", n_train=2500, n_test=500, html=False, log=lambda *a: None)
     assert not again.summary["model_trained_now"]
     assert again.summary["accuracy"] == s["accuracy"]
+
+
+@pytest.mark.slow
+def test_plan_checker_name_uses_the_demo_cache(demo_scene, tmp_path, monkeypatch):
+    """`dcplan plan --checker deepcollide` without a file trains the demo's model once, then reuses it."""
+    from dcplan.cache import model_path
+    from dcplan.cli import main
+
+    monkeypatch.setenv("DCPLAN_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setattr("dcplan.demo.DEMO_TRAIN", 2000)
+    out = tmp_path / "p.json"
+    args = ["plan", "--scene", "demo", "--checker", "fastron", "--start", "random", "--goal", "random", "--repair", "-o", str(out)]
+    assert main(args) == 0
+    assert json.loads(out.read_text())["verification"]["valid"] is True
+    cached = model_path(demo_scene, "fastron", 2000, 0, {})
+    assert cached.exists()
+    stamp = cached.stat().st_mtime_ns
+    assert main(args) == 0
+    assert cached.stat().st_mtime_ns == stamp  # reused, not retrained
