@@ -48,6 +48,11 @@ def _stats(values: list[float]) -> tuple[float, float, float]:
     return float(np.median(a)), float(np.percentile(a, 25)), float(np.percentile(a, 75))
 
 
+def _majority(rows: list[dict[str, Any]]) -> float:
+    """Accuracy of always answering the test set's majority label (mean over the rows' test sets)."""
+    return float(np.mean([max(r["test_occupancy"], 1 - r["test_occupancy"]) for r in rows]))
+
+
 def _best(rows: list[dict[str, Any]]) -> dict[str, Any]:
     return max(rows, key=lambda r: r["accuracy"])
 
@@ -111,16 +116,17 @@ def _pct(v: float) -> str:
 
 def _table(rows: list[dict[str, Any]], axis: str) -> list[str]:
     lines = [
-        f"| model | {AXIS_LABEL[axis]} | series | runs | best acc % | median acc % [IQR] | median TPR % | median TNR % "
-        "| median train s | median infer us (incl. FK) | median infer us (no FK) |",
-        "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|",
+        f"| model | {AXIS_LABEL[axis]} | series | runs | majority-class % | best acc % | median acc % [IQR] | median TPR % "
+        "| median TNR % | median train s | median infer us (incl. FK) | median infer us (no FK) |",
+        "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for (model, series), by_x in sorted(_groups(rows, axis).items()):
         for x in sorted(by_x):
             rs = by_x[x]
             m, lo, hi = _stats([r["accuracy"] for r in rs])
             lines.append(
-                f"| {model} | {x} | {series or '-'} | {len(rs)} | {_pct(_best(rs)['accuracy'])} | {_pct(m)} [{_pct(lo)}-{_pct(hi)}] "
+                f"| {model} | {x} | {series or '-'} | {len(rs)} | {_pct(_majority(rs))} | {_pct(_best(rs)['accuracy'])} "
+                f"| {_pct(m)} [{_pct(lo)}-{_pct(hi)}] "
                 f"| {_pct(_stats([r['tpr'] for r in rs])[0])} | {_pct(_stats([r['tnr'] for r in rs])[0])} "
                 f"| {_stats([r['train_s'] for r in rs])[0]:.1f} | {_stats([r['infer_us'] for r in rs])[0]:.1f} "
                 f"| {_stats([r['infer_us_no_fk'] for r in rs])[0]:.1f} |"
@@ -152,9 +158,14 @@ def _findings(rows: list[dict[str, Any]], axis: str) -> list[str]:
     if axis == "dof" and dc and fa:
         for d in sorted({r["dof"] for r in rows}):
             a = max((r["accuracy"] for r in dc if r["dof"] == d), default=math.nan)
-            b = max((r["accuracy"] for r in fa if r["dof"] == d), default=math.nan)
+            best_fa = max((r for r in fa if r["dof"] == d), key=lambda r: r["accuracy"], default=None)
+            b = best_fa["accuracy"] if best_fa else math.nan
             verdict = "met" if a >= b else "NOT met (worse than Fastron FK)"
-            out.append(f"- {d} DoF: DeepCollide best {_pct(a)} % vs Fastron FK best {_pct(b)} %: {verdict}.")
+            maj = _majority([r for r in rows if r["dof"] == d])
+            trivial = " (Fastron FK's best answers 'collision' almost always: TNR {:.1f} %)".format(100 * best_fa["tnr"]) \
+                if best_fa and best_fa["tnr"] < 0.05 else ""
+            out.append(f"- {d} DoF: DeepCollide best {_pct(a)} % vs Fastron FK best {_pct(b)} %, majority class "
+                       f"{_pct(maj)} %: {verdict}{trivial}.")
     if axis == "pareto" and dc:
         rec = [r for r in dc if r["setting"].get("L") == 12 and float(r["setting"].get("beta", 1)) == 1 and float(r["setting"].get("sigma", 1)) == 1]
         if rec:
