@@ -101,11 +101,13 @@ def main(argv: list[str] | None = None) -> dict:
         "",
         f"Scenes {args.scenes}; 10 test problems each (benchmarks/problems/*-test.json), {args.runs} run(s) per problem, "
         f"{args.time} s limit, stop at the first exact solution, then simplification; every found path verified "
-        f"densely with ground truth (1/4 of the planning resolution) and repaired when invalid. Models: DeepCollide "
+        f"densely with ground truth (1/4 of the planning resolution) and repaired when invalid; a run that found "
+        f"nothing, or whose checker called the start or goal in collision, falls back to planning the straight line "
+        f"with ground truth (counted in its time and in 'after repair/fallback'). Models: DeepCollide "
         f"L=12, beta=1, sigma=1 and Fastron FK {FASTRON}, trained on {args.train} uniform samples. "
         f"Machine: {platform.machine()} {platform.processor()}. Medians over all runs of all scenes.",
         "",
-        "| checker / preset | runs | found % | invalid-path % (no repair) | success % no repair | success % with repair "
+        "| checker / preset | runs | found % | invalid-path % (no repair) | success % no repair | success % after repair/fallback "
         "| median plan s | median total s | total vs GT (same preset) |",
         "|---|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]

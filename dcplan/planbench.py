@@ -2,7 +2,9 @@
 
 For each run it records whether the planner found an exact path, whether that path is collision-
 free under dense ground-truth verification, whether repair made it so, the planning / verification
-/ repair seconds, the path length, the checker's state and motion counts and the ground-truth
+/ repair seconds (with repair on, a run whose planner found nothing, or whose checker called the
+start or goal in collision, falls back to repairing the straight line start -> goal: planning it
+with ground truth; its success then counts as "after repair"), the path length, the checker's state and motion counts and the ground-truth
 checks spent. Outputs, in the folder given:
 
 - ``runs.csv``: one row per run; ``paths.jsonl``: the final path of every run with its verdict;
@@ -130,32 +132,40 @@ def _one_run(scene, entry, exact_checker, preset, start, goal, time, seed, gt, r
         "states": 0, "motions": 0, "motion_states": 0,
         "gt_checks_verify": 0, "gt_checks_repair": 0, "gt_checks_plan": 0, "waypoints": 0, "_final": [],
     }
-    gt_before = gt.n_checked
+    counter = entry.checker if exact_checker else gt  # ground-truth checks spent while planning
+    gt_before = counter.n_checked
+    w = None
     try:
         t0 = _time.perf_counter()
         r = plan(scene, entry.checker, start, goal, preset=preset, time=time, seed=seed, stop_on_first=True)
         row["plan_s"] = _time.perf_counter() - t0
-    except PlanningError:
+        counts = r.counts.as_dict()
+        row.update(states=counts["states"], motions=counts["motions"], motion_states=counts["motion_states"])
+        row["status"] = "exact solution" if r.exact else ("approximate solution" if r.found else "timeout")
+        if r.exact:
+            row["found"] = True
+            w = r.waypoints
+    except PlanningError:  # the checker calls the start or the goal (free under ground truth) in collision
+        row["plan_s"] = _time.perf_counter() - t0
         row["status"] = "start or goal invalid"
-        row["total_s"] = 0.0
-        return row
-    counts = r.counts.as_dict()
-    row.update(states=counts["states"], motions=counts["motions"], motion_states=counts["motion_states"])
     if exact_checker:
-        row["gt_checks_plan"] = gt.n_checked - gt_before
-    row["status"] = "exact solution" if r.exact else ("approximate solution" if r.found else "timeout")
-    if r.exact:
-        row["found"] = True
-        chk = verify_and_repair(scene, r.waypoints, gt, resolution, do_repair, repair_time, seed)
+        row["gt_checks_plan"] = counter.n_checked - gt_before
+    if w is None and do_repair:
+        # Fallback: repair the straight line start -> goal, i.e. plan it with ground truth.
+        w = np.array([start, goal])
+    if w is not None:
+        chk = verify_and_repair(scene, w, gt, resolution, do_repair, repair_time, seed)
         v = chk.verification
-        row.update(verify_s=v.seconds, gt_checks_verify=v.states_checked, gt_valid=v.valid, success=chk.valid)
+        row.update(verify_s=v.seconds, gt_checks_verify=v.states_checked, success=chk.valid)
+        row["gt_valid"] = bool(row["found"] and v.valid)
         if chk.repair is not None:
             row.update(repair_s=chk.repair.seconds, gt_checks_repair=chk.repair.ground_truth_checks,
                        repaired=chk.repair.valid)
-        w = chk.waypoints
-        row["length_rad"] = float(np.linalg.norm(np.diff(w, axis=0), axis=1).sum()) if len(w) > 1 else 0.0
-        row["waypoints"] = len(w)
-        row["_final"] = np.asarray(w).tolist()
+        if chk.valid or row["found"]:
+            w = chk.waypoints
+            row["length_rad"] = float(np.linalg.norm(np.diff(w, axis=0), axis=1).sum()) if len(w) > 1 else 0.0
+            row["waypoints"] = len(w)
+            row["_final"] = np.asarray(w).tolist()
     row["total_s"] = row["plan_s"] + row["verify_s"] + row["repair_s"]
     return row
 
@@ -314,10 +324,12 @@ def write_outputs(out: Path, scene: Scene, problems: ProblemSet, checkers: list[
         "",
         f"{len(problems)} problems x {runs} run(s), time limit {time_limit} s per plan (stop at the first exact "
         f"solution), presets {', '.join(p.name for p in presets)}; every found path verified densely with ground "
-        f"truth and, where invalid, repaired. Wall time {elapsed:.0f} s. Times are medians over all runs (a failed run "
-        "counts its time); the invalid-path rate is over found paths, before repair.",
+        f"truth and, where invalid, repaired; a run that found nothing (or whose checker called the start or goal in "
+        f"collision) falls back to repairing the straight line, i.e. planning it with ground truth. Wall time "
+        f"{elapsed:.0f} s. Times are medians over all runs (plan + verify + repair, fallback included); the "
+        "invalid-path rate is over found paths, before repair.",
         "",
-        "| checker | preset | runs | found % | invalid-path % (no repair) | success % no repair | success % after repair "
+        "| checker | preset | runs | found % | invalid-path % (no repair) | success % no repair | success % after repair/fallback "
         "| plan s | verify s | repair s | total s | GT checks |",
         "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
