@@ -42,6 +42,7 @@ import numpy as np
 from dcplan.dataset import sample_uniform
 from dcplan.files import atomic_write_text
 from dcplan.groundtruth import GroundTruth
+from dcplan.metrics import confusion
 from dcplan.planning import JointSpace, install, plan, random_query, verify_path
 from dcplan.scene import Scene, load_scene
 
@@ -171,12 +172,8 @@ def bridge_overhead(scene: Scene, edges: list[tuple[np.ndarray, np.ndarray]], se
 
 
 def accuracy(model: Any, test_q: np.ndarray, test_y: np.ndarray) -> dict[str, float]:
-    p = np.asarray(model.check(test_q), dtype=bool)
-    return {
-        "accuracy": float((p == test_y).mean()),
-        "tpr": float(p[test_y].mean()) if test_y.any() else float("nan"),
-        "tnr": float((~p[~test_y]).mean()) if (~test_y).any() else float("nan"),
-    }
+    c = confusion(model.check(test_q), test_y)
+    return {"accuracy": c.accuracy, "tpr": c.tpr, "tnr": c.tnr}
 
 
 def main(argv: list[str] | None = None) -> int:
