@@ -246,7 +246,6 @@ class DeepCollide(CollisionModel):
     # ----------------------------------------------------------------- training
 
     def _fit(self, x: NDArray[np.float64], y: NDArray[np.bool_], dataset: Any, progress: bool = False) -> dict[str, Any]:
-        hp = self.hp
         threads_before = torch.get_num_threads()
         torch.set_num_threads(self._threads())
         try:
