@@ -39,6 +39,7 @@ from typing import Any
 
 import numpy as np
 
+from dcplan.cache import TEST_SEED_OFFSET
 from dcplan.dataset import sample_uniform
 from dcplan.files import atomic_write_text
 from dcplan.groundtruth import GroundTruth
@@ -208,7 +209,7 @@ def main(argv: list[str] | None = None) -> int:
     import torch
 
     torch.set_num_threads(args.threads)
-    test = sample_uniform(scene, 5000, seed=args.seed + 1000)
+    test = sample_uniform(scene, 5000, seed=args.seed + TEST_SEED_OFFSET)
     rows: dict[str, dict[str, Any]] = {}
     for name, c in checkers.items():
         row: dict[str, Any] = {"checker": name}

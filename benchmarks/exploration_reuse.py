@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dcplan.cache import cached_uniform
+from dcplan.cache import TEST_SEED_OFFSET, cached_uniform
 from dcplan.dataset import Dataset, concatenate
 from dcplan.files import atomic_write_text
 from dcplan.groundtruth import GroundTruth
@@ -76,7 +76,7 @@ def study_scene(name: str, budget: int, test_size: int, time_limit: float, seed:
     harvest = harvest_planning(scene, train_p, gt, budget, time_limit, seed)
     query = harvest_planning(scene, test_p, gt, test_size, time_limit, seed + 7)
     uniform = cached_uniform(scene, budget, seed)
-    uniform_test = cached_uniform(scene, test_size, seed + 1000)
+    uniform_test = cached_uniform(scene, test_size, seed + TEST_SEED_OFFSET)
     half = min(len(harvest), budget // 2)
     sets = {
         "a_uniform": uniform,

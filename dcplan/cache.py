@@ -12,6 +12,9 @@ from pathlib import Path
 from .dataset import Dataset, sample_uniform
 from .scene import Scene
 
+#: Held-out test sets are drawn with the training seed plus this offset (demo, sweeps, benchmarks).
+TEST_SEED_OFFSET = 1000
+
 
 def cache_dir() -> Path:
     """The cache folder (created on demand by writers)."""

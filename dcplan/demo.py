@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from .cache import cached_model, cached_uniform, model_path
+from .cache import TEST_SEED_OFFSET, cached_model, cached_uniform, model_path
 from .files import atomic_write_text
 from .groundtruth import GroundTruth
 from .metrics import confusion, inference_timings
@@ -26,7 +26,6 @@ from .scene import Scene
 #: Training samples and held-out samples of the demo (and of ``--checker deepcollide|fastron``).
 DEMO_TRAIN = 20_000
 DEMO_TEST = 2_000
-TEST_SEED_OFFSET = 1000
 
 
 def default_model(scene: Scene, kind: str, n: int = DEMO_TRAIN, seed: int = 0, progress: bool = False) -> tuple[Any, bool]:

@@ -13,7 +13,6 @@ import pytest
 from dcplan.cli import main
 from dcplan.dataset import Dataset, sample_uniform
 from dcplan.errors import ConfigurationError, DatasetError, PlanningError
-from dcplan.groundtruth import GroundTruth
 from dcplan.planning import (
     PLANNERS,
     CheckCounts,
@@ -35,12 +34,6 @@ from dcplan.scene import load_scene
 
 PRESETS = ["RRTConnect", "RRT", "PRM", "PRMstar", "RRTstar", "BITstar", "KPIECE1"]
 
-
-@pytest.fixture(scope="module")
-def gt(demo_scene):
-    checker = GroundTruth(demo_scene)
-    yield checker
-    checker.close()
 
 
 @pytest.fixture(scope="module")

@@ -11,7 +11,6 @@ import pytest
 
 from dcplan.cli import main
 from dcplan.dataset import Dataset, concatenate
-from dcplan.groundtruth import GroundTruth
 from dcplan.models import DeepCollide, load_model
 from dcplan.planning import JointSpace, harvest, install, plan, random_query, repair, verify_path
 
@@ -28,12 +27,6 @@ class CountingChecker:
         self.calls += 1
         return self.inner.check(q)
 
-
-@pytest.fixture(scope="module")
-def gt(demo_scene):
-    checker = GroundTruth(demo_scene)
-    yield checker
-    checker.close()
 
 
 @pytest.fixture(scope="module")

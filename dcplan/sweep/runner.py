@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from ..cache import cached_uniform
+from ..cache import TEST_SEED_OFFSET, cached_uniform
 from ..files import atomic_write_text
 from ..groundtruth import default_workers
 from ..scene import load_scene
@@ -23,7 +23,6 @@ from .spec import SweepSpec, Task
 from .task import run_task
 
 ROWS = "rows.jsonl"
-TEST_SEED_OFFSET = 1000
 
 
 def read_rows(out_dir: str | Path) -> list[dict[str, Any]]:
