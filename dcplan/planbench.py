@@ -200,7 +200,7 @@ def summarize(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     return out
 
 
-def ompl_log(scene: Scene, checker: str, rows: list[dict[str, Any]], presets: list[Any], runs_per: int,
+def ompl_log(scene: Scene, checker: str, rows: list[dict[str, Any]], presets: list[Any],
              time_limit: float, seed: int, elapsed: float, started: datetime) -> str:
     """An OMPL benchmark log (the format ``ompl_benchmark_statistics`` parses) for one checker."""
     import ompl
@@ -312,7 +312,7 @@ def write_outputs(out: Path, scene: Scene, problems: ProblemSet, checkers: list[
     for entry in checkers:
         rs = [r for r in rows if r["checker"] == entry.name]
         atomic_write_text(out / "ompl" / f"{entry.name.replace('/', '_')}.log",
-                          ompl_log(scene, entry.name, rs, presets, runs, time_limit, seed, elapsed, started))
+                          ompl_log(scene, entry.name, rs, presets, time_limit, seed, elapsed, started))
     summary = summarize(rows)
     meta = {"scene": scene.name, "fingerprint": scene.fingerprint, "problems": len(problems), "runs": runs,
             "time_limit_s": time_limit, "seed": seed, "presets": [p.name for p in presets],

@@ -25,8 +25,8 @@ PAPER_NOTE = (
     "its claims: DeepCollide inference flat in training-set size and nearly flat in DoF, training linear in "
     "training-set size; Fastron FK inference linear and training near-quadratic in set size."
 )
-METRICS = [("accuracy", "accuracy", True), ("tpr", "TPR", True), ("tnr", "TNR", True),
-           ("train_s", "train time (s)", False), ("infer_us", "inference incl. FK (us/config)", False)]
+METRICS = [("accuracy", "accuracy"), ("tpr", "TPR"), ("tnr", "TNR"),
+           ("train_s", "train time (s)"), ("infer_us", "inference incl. FK (us/config)")]
 AXIS_LABEL = {"dof": "DoF", "obstacles": "obstacles", "train_size": "training samples", "pareto": "scene"}
 
 
@@ -84,7 +84,7 @@ def _plots(rows: list[dict[str, Any]], axis: str, out: Path, title: str) -> list
         return ["pareto.png"]
     groups = _groups(rows, axis)
     fig, axes = plt.subplots(1, len(METRICS), figsize=(4 * len(METRICS), 3.6))
-    for ax, (key, label, higher) in zip(axes, METRICS):
+    for ax, (key, label) in zip(axes, METRICS):
         for (model, series), by_x in sorted(groups.items()):
             xs = sorted(by_x)
             med = np.array([_stats([r[key] for r in by_x[x]]) for x in xs])
