@@ -80,21 +80,23 @@ def model_for(kind: str, settings: dict[str, Any], scene: Scene, path: str | Non
 
 
 def single_state_us(scene: Scene, checker: Any, n: int, seed: int) -> float:
-    """Mean microseconds per si.isValid(state) through OMPL."""
+    """Microseconds per si.isValid(state) through OMPL, over ``n`` distinct uniform states.
+
+    Distinct states, as a planner's samples are: a checker with tables (the tabulated
+    DeepCollide) pays its cache misses here, as it does in a planner.
+    """
     js = JointSpace(scene)
     install(js, checker)
     q = np.random.default_rng(seed).uniform(scene.lower, scene.upper, (n, scene.dof))
-    states = [js.state(row) for row in q[: min(n, 50)]]
+    states = [js.state(row) for row in q]
     for s in states[:10]:  # warm up
         js.si.isValid(s)
-    reps = max(1, n // len(states))
     best = float("inf")
     for _ in range(REPEATS):
         t0 = time.perf_counter()
-        for _ in range(reps):
-            for s in states:
-                js.si.isValid(s)
-        best = min(best, (time.perf_counter() - t0) / (reps * len(states)) * 1e6)
+        for s in states:
+            js.si.isValid(s)
+        best = min(best, (time.perf_counter() - t0) / len(states) * 1e6)
     return best
 
 

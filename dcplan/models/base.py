@@ -181,7 +181,7 @@ class CollisionModel(ABC):
         q2 = self._as_batch(q)
         if len(q2) == 0:
             return np.zeros(0)
-        out = self.score_features(self.kinematics.features(q2))
+        out = self._score_configurations(q2)
         return out.reshape(()) if np.ndim(q) == 1 else out
 
     def score_features(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -207,7 +207,7 @@ class CollisionModel(ABC):
         q = np.asarray(q, dtype=np.float64)
         if q.shape != (self.scene.dof,):
             raise ConfigurationError(f"q: expected shape ({self.scene.dof},), got {q.shape}")
-        return self._score_one(self.kinematics.features_one(q))
+        return self._score_configuration(q)
 
     def collides_one(self, q: Any) -> bool:
         """True if one configuration (dof,) radians is in collision."""
@@ -249,6 +249,14 @@ class CollisionModel(ABC):
     @abstractmethod
     def _score_features(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
         """Scores (N,) float64 for features (N, F)."""
+
+    def _score_configurations(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Scores (N,) of validated configurations (N, dof), N >= 1: FK, then the features' scores."""
+        return self.score_features(self.kinematics.features(q))
+
+    def _score_configuration(self, q: NDArray[np.float64]) -> float:
+        """Score of one validated configuration (dof,) float64: lean FK, then the one-state path."""
+        return self._score_one(self.kinematics.features_one(q))
 
     def _score_one(self, x: NDArray[np.float64]) -> float:
         """Score of one feature vector (F,). Subclasses override with a lean path."""

@@ -14,8 +14,10 @@ validation split; the epoch with the lowest validation loss is kept; training st
 ``patience`` epochs without improvement. W (``width``) is 256 in the paper.
 
 Inference folds every BatchNorm into the Linear before it (float32), so the batched path is five
-GEMMs plus the encoding, and the single-state path reuses preallocated buffers (no autograd: the
-folded tensors never require grad).
+GEMMs plus the encoding (no autograd: the folded tensors never require grad). Single states and
+batches of up to ``TABULATED_MAX`` configurations (what a planner asks) run one compiled kernel
+with the first layer tabulated per feature (:mod:`dcplan.models.tabulated`; scores within ~1e-3
+of the exact network's); set ``exact_inference = True`` on a model to use the GEMM path always.
 """
 
 from __future__ import annotations
@@ -23,6 +25,8 @@ from __future__ import annotations
 import math
 import os
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
 
@@ -35,6 +39,10 @@ from ..errors import ModelError
 from .base import CollisionModel, require_tensors
 
 CHUNK = 8192  # configurations per inference chunk (bounds memory)
+#: Batches up to this size (and single states) run the tabulated kernel
+#: (:mod:`dcplan.models.tabulated`); larger ones the exact GEMM path. Measured on pareto-0
+#: (W = 256, one thread): equal cost near 35 configurations, GEMM twice as fast at 256.
+TABULATED_MAX = 40
 
 
 @dataclass
@@ -176,6 +184,10 @@ class _Folded:
         self.encode_into(x, enc)
         z = torch.addmm(self.c_enc, enc, self.w_enc)  # (n, 2W)
         del enc
+        return self.rest(z)
+
+    def rest(self, z: torch.Tensor) -> torch.Tensor:
+        """Scores (n,) from the first layer's pre-activations z (n, 2W) float32 (z is overwritten)."""
         w = self.width
         h = torch.relu_(z[:, :w])
         h = torch.relu_(torch.addmm(self.c2, h, self.w2))
@@ -237,6 +249,8 @@ class DeepCollide(CollisionModel):
         super().__init__(scene, threshold=threshold, **hyperparameters)
         self.net_: DeepCollideNet | None = None
         self._folded: _Folded | None = None
+        self._tab: Any = None  # TabulatedNetwork of _folded, built on first small-batch use
+        self.exact_inference = False
         self._auto, self._threads_at = 1, -math.inf
 
     def _new_net(self) -> DeepCollideNet:
@@ -325,7 +339,7 @@ class DeepCollide(CollisionModel):
         net.load_state_dict(best_state)
         net.eval()
         self.net_ = net
-        self._folded = _Folded(net)
+        self._folded, self._tab = _Folded(net), None
         best = history[best_epoch - 1]
         return {
             "n_fit": n_fit,
@@ -358,25 +372,55 @@ class DeepCollide(CollisionModel):
             self._auto, self._threads_at = auto_threads(), now
         return self._auto
 
-    def _score_features(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
-        assert self._folded is not None
-        xt = torch.from_numpy(np.ascontiguousarray(x, dtype=np.float32))
-        out = np.empty(len(x), dtype=np.float64)
+    @contextmanager
+    def _inference_threads(self) -> Iterator[None]:
+        """Torch runs on :meth:`_threads` threads inside the block."""
         before, want = torch.get_num_threads(), self._threads()
         if want != before:
             torch.set_num_threads(want)
         try:
-            with torch.inference_mode():
-                for lo in range(0, len(x), CHUNK):
-                    out[lo : lo + CHUNK] = self._folded.run(xt[lo : lo + CHUNK]).numpy()
+            yield
         finally:
             if want != before:
                 torch.set_num_threads(before)
+
+    def _score_features(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
+        assert self._folded is not None
+        xt = torch.from_numpy(np.ascontiguousarray(x, dtype=np.float32))
+        out = np.empty(len(x), dtype=np.float64)
+        with self._inference_threads(), torch.inference_mode():
+            for lo in range(0, len(x), CHUNK):
+                out[lo : lo + CHUNK] = self._folded.run(xt[lo : lo + CHUNK]).numpy()
         return out
 
     def _score_one(self, x: NDArray[np.float64]) -> float:
         assert self._folded is not None
         return self._folded.run_one(x)
+
+    def tabulated(self) -> Any:
+        """The model's :class:`~dcplan.models.tabulated.TabulatedNetwork` (built once), or None
+        when ``exact_inference`` is set or the robot's chain is not one the kernel handles."""
+        if self.exact_inference:
+            return None
+        if self._tab is None:
+            from .tabulated import TabulatedNetwork
+
+            assert self._folded is not None
+            if not TabulatedNetwork.supports(self.kinematics):
+                return None
+            self._tab = TabulatedNetwork(self._folded, self.kinematics)
+        return self._tab
+
+    def _score_configurations(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
+        tab = self.tabulated() if len(q) <= TABULATED_MAX else None
+        if tab is None:
+            return super()._score_configurations(q)
+        with self._inference_threads():
+            return tab.score(q)
+
+    def _score_configuration(self, q: NDArray[np.float64]) -> float:
+        tab = self.tabulated()
+        return tab.score_one(q) if tab is not None else super()._score_configuration(q)
 
     # ----------------------------------------------------------------- files
 
@@ -400,4 +444,4 @@ class DeepCollide(CollisionModel):
         net.load_state_dict(state)
         net.eval()
         self.net_ = net
-        self._folded = _Folded(net)
+        self._folded, self._tab = _Folded(net), None
