@@ -45,15 +45,16 @@ from dcplan.files import atomic_write_text
 from dcplan.groundtruth import GroundTruth
 from dcplan.metrics import confusion
 from dcplan.planning import JointSpace, install, plan, random_query, verify_path
+from dcplan.planning.checkers import DOUBLING
 from dcplan.scene import Scene, load_scene
 
 #: Each cost measurement is repeated; the fastest pass is reported (as timeit does): on a shared
 #: machine the slower passes measure the other processes.
 REPEATS = 5
 
-#: The staged motion check measured beside the one-call check: the edge's end state first, then
-#: the rest (the same answer; invalid edges mostly stop after the first state).
-STAGED = (1,)
+#: Staged motion checks measured beside the one-call check (the same answers): the edge's end
+#: state first, then the rest; and batches of 1, 2, 4, ... states (invalid edges mostly stop early).
+STAGED: tuple[tuple[int, ...] | str, ...] = ((1,), DOUBLING)
 
 PAPER = {"L": 12, "sigma": 1.0, "beta": 1.0, "width": 256}
 FAST = {"L": 12, "sigma": 1.0, "beta": 1.0, "width": 64}
@@ -224,11 +225,11 @@ def main(argv: list[str] | None = None) -> int:
         rows[name] = row
         log(f"  {name}: single {row['single_state_us']:.1f} us, motion {row['motion']['us_per_state']:.2f} us/state, "
             f"{row['motion']['us_per_motion']:.0f} us/motion")
-        if name != "groundtruth":
+        for stages in STAGED if name != "groundtruth" else ():
             staged = {k: v for k, v in row.items() if k != "motion"}
-            staged["checker"] = f"{name} staged{STAGED}"
-            staged["stages"] = STAGED
-            staged["motion"] = motion_us(scene, c, random_edges(scene, args.edges, args.seed), STAGED)
+            staged["checker"] = f"{name} {stages if isinstance(stages, str) else 'staged' + str(stages)}"
+            staged["stages"] = stages
+            staged["motion"] = motion_us(scene, c, random_edges(scene, args.edges, args.seed), stages)
             rows[staged["checker"]] = staged
             log(f"  {staged['checker']}: motion {staged['motion']['us_per_state']:.2f} us/state, "
                 f"{staged['motion']['us_per_motion']:.0f} us/motion")
@@ -242,7 +243,7 @@ def main(argv: list[str] | None = None) -> int:
     pairs = [random_query(scene, rng, gt, *learned) for _ in range(args.pairs)]
     for name, row in rows.items():
         c = checkers[name.split(" ")[0]]
-        stages = tuple(row.get("stages", ()))
+        stages = row.get("stages", ())
         times, solved, valid = [], 0, 0
         for i, (a, b) in enumerate(pairs):
             r = plan(scene, c, a, b, time=args.time, seed=args.seed + i, simplify=False, interpolate=False,

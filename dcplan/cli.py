@@ -294,6 +294,23 @@ def _parse_configuration(text: str, what: str, scene: object) -> "np.ndarray | N
         ) from None
 
 
+def _stages_arg(text: str) -> "tuple[int, ...] | str":
+    """``--motion-batches``: 'doubling', 'one' (one call per edge) or comma-separated sizes."""
+    text = text.strip().lower()
+    if text == "doubling":
+        return text
+    if text == "one":
+        return ()
+    try:
+        sizes = tuple(int(v) for v in text.split(","))
+    except ValueError:
+        sizes = ()
+    if not sizes or any(k < 1 for k in sizes):
+        raise argparse.ArgumentTypeError(
+            f"expected 'doubling', 'one' or comma-separated batch sizes >= 1, got {text!r}")
+    return sizes
+
+
 def load_checker(spec: str, scene: object, threshold: float | None = None) -> tuple[object, str]:
     """The checker named on the command line: ``groundtruth`` or a model file; and its label."""
     from .groundtruth import GroundTruth
@@ -354,7 +371,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
         ends.append(q)
     result = plan(scene, checker, ends[0], ends[1], preset=preset, time=args.time, seed=args.seed,
                   record=bool(args.harvest), ground_truth=gt if verify else None, name=label,
-                  stop_on_first=args.first)
+                  stop_on_first=args.first, stages=args.motion_batches)
     print(f"{preset.name} with {label} in {scene.name}: {result.status.lower()} in "
           f"{result.planning_seconds:.3f} s (+{result.simplify_seconds:.3f} s simplifying), "
           f"{len(result.waypoints)} waypoints, length {result.length:.3f} rad")
@@ -414,6 +431,10 @@ def _register_plan(sub: argparse._SubParsersAction) -> None:
     pl.add_argument("--first", action="store_true",
                     help="stop at the first solution (optimising planners otherwise use all of --time)")
     pl.add_argument("--threshold", type=float, default=None, help="decision threshold of a learned checker")
+    pl.add_argument("--motion-batches", type=_stages_arg, default="doubling", metavar="doubling|one|K,K,...",
+                    help="how a learned checker gets an edge's states: batches of 1, 2, 4, ... stopping at the "
+                         "first collision (default), 'one' call per edge, or leading batch sizes then the rest; "
+                         "the answer is the same")
     pl.add_argument("--verify", action="store_true",
                     help="check the path densely with ground truth (start and goal must be free under it)")
     pl.add_argument("--verify-resolution", type=float, default=None, metavar="RAD",

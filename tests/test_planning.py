@@ -108,10 +108,11 @@ def test_preset_errors(tmp_path):
 def test_motion_validator_matches_discrete(demo_scene, gt):
     """Same answer as OMPL's DiscreteMotionValidator at the same resolution, on random edges."""
     batched, sequential, discrete = JointSpace(demo_scene), JointSpace(demo_scene), JointSpace(demo_scene)
-    staged = JointSpace(demo_scene)
-    b = install(batched, gt, sequential=False)
+    staged, doubling = JointSpace(demo_scene), JointSpace(demo_scene)
+    b = install(batched, gt, sequential=False, stages=())
     s = install(sequential, gt, sequential=True)
     st = install(staged, gt, sequential=False, stages=(1, 4))
+    d = install(doubling, gt, sequential=False, stages="doubling")
     counts = CheckCounts()
     discrete.si.setStateValidityChecker(discrete.keep(CheckerValidity(discrete, gt, counts)))
     discrete.si.setup()  # default motion validator: OMPL's discrete one
@@ -120,8 +121,8 @@ def test_motion_validator_matches_discrete(demo_scene, gt):
     for _ in range(40):
         a = random_free_configuration(demo_scene, rng, gt)
         e = np.clip(a + rng.normal(0.0, 0.4, demo_scene.dof), demo_scene.lower, demo_scene.upper)
-        r = [js.si.checkMotion(js.state(a), js.state(e)) for js in (batched, sequential, discrete, staged)]
-        assert r[0] == r[1] == r[2] == r[3]
+        r = [js.si.checkMotion(js.state(a), js.state(e)) for js in (batched, sequential, discrete, staged, doubling)]
+        assert r[0] == r[1] == r[2] == r[3] == r[4]
         answers.append(r[2])
     assert 5 <= sum(answers) <= 35  # both kinds of edge were tried
     # the sequential walk visits exactly the states the discrete validator visits
@@ -130,6 +131,20 @@ def test_motion_validator_matches_discrete(demo_scene, gt):
     assert b.counts.invalid_motions == st.counts.invalid_motions == 40 - sum(answers)
     # staged batches stop early on invalid edges: between the sequential walk and the full batches
     assert s.counts.motion_states <= st.counts.motion_states < b.counts.motion_states
+    assert s.counts.motion_states <= d.counts.motion_states <= st.counts.motion_states
+
+
+def test_stage_sizes():
+    from dcplan.planning.checkers import stage_sizes, validate_stages
+
+    assert stage_sizes("doubling", 1) == (1,)
+    assert stage_sizes("doubling", 12) == (1, 2, 4, 5)
+    assert stage_sizes("doubling", 15) == (1, 2, 4, 8)
+    assert stage_sizes((1, 4), 12) == (1, 4, 12)
+    with pytest.raises(ValueError, match="stages: expected 'doubling' or a tuple"):
+        validate_stages("halving")
+    with pytest.raises(ValueError, match="expected sizes >= 1"):
+        validate_stages((0,))
 
 
 # --------------------------------------------------------------------------- plan()
@@ -233,7 +248,7 @@ def test_cli_plan_writes_path_file(tmp_path, capsys, demo_scene):
     assert data["scene"] == "demo" and data["fingerprint"] == demo_scene.fingerprint
     assert data["checker"] == "groundtruth" and data["preset"]["name"] == "RRTConnect"
     assert data["found"] and data["exact"] and data["planning_seconds"] > 0
-    assert data["checker_counts"]["motions"] > 0
+    assert data["checker_counts"]["motions"] > 0 and data["motion_check"] == "sequential"
     v = data["verification"]
     assert v["valid"] and v["resolution_rad"] == pytest.approx(data["resolution_rad"] / 4)
     assert f"ground truth at {v['resolution_rad']:.4f} rad" in printed

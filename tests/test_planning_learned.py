@@ -48,7 +48,7 @@ def model(demo_scene, model_file):
 def test_one_model_call_per_edge(demo_scene, model):
     counting = CountingChecker(model)
     js = JointSpace(demo_scene)
-    inst = install(js, counting)
+    inst = install(js, counting, stages=())
     assert not inst.motion.sequential
     rng = np.random.default_rng(0)
     for _ in range(10):
@@ -58,11 +58,29 @@ def test_one_model_call_per_edge(demo_scene, model):
     assert inst.counts.motion_states > 10 * 20  # long random edges: many states each
 
 
+def test_doubling_schedule_calls_log2_times_and_stops_early(demo_scene, model):
+    counting = CountingChecker(model)
+    js = JointSpace(demo_scene)
+    inst = install(js, counting)  # the default schedule: batches of 1, 2, 4, ...
+    assert inst.motion.stages == "doubling"
+    rng = np.random.default_rng(0)
+    for _ in range(10):
+        a, b = rng.uniform(demo_scene.lower, demo_scene.upper, (2, demo_scene.dof))
+        n = len(inst.motion.edge_states(js.state(a), js.state(b)))
+        before = counting.calls
+        valid = js.si.checkMotion(js.state(a), js.state(b))
+        calls = counting.calls - before
+        assert 1 <= calls <= int(np.ceil(np.log2(n + 1)))
+        assert valid == (calls == int(np.ceil(np.log2(n + 1))) and not model.check(inst.motion.edge_states(js.state(a), js.state(b))).any())
+    assert inst.counts.invalid_motions >= 5 and inst.counts.motion_states < 10 * 20
+
+
 def test_batched_validator_agrees_with_discrete_for_a_model(demo_scene, model):
     from dcplan.planning import CheckCounts, CheckerValidity
 
-    batched, discrete = JointSpace(demo_scene), JointSpace(demo_scene)
-    install(batched, model)
+    batched, discrete, doubling = JointSpace(demo_scene), JointSpace(demo_scene), JointSpace(demo_scene)
+    install(batched, model, stages=())
+    install(doubling, model, stages="doubling")
     discrete.si.setStateValidityChecker(discrete.keep(CheckerValidity(discrete, model, CheckCounts())))
     discrete.si.setup()
     rng = np.random.default_rng(4)
@@ -72,6 +90,7 @@ def test_batched_validator_agrees_with_discrete_for_a_model(demo_scene, model):
         e = np.clip(a + rng.normal(0.0, 0.3, demo_scene.dof), demo_scene.lower, demo_scene.upper)
         r = batched.si.checkMotion(batched.state(a), batched.state(e))
         assert r == discrete.si.checkMotion(discrete.state(a), discrete.state(e))
+        assert r == doubling.si.checkMotion(doubling.state(a), doubling.state(e))
         answers.append(r)
     assert 0 < sum(answers) < 40
 
@@ -96,7 +115,7 @@ def test_cli_learned_repair_and_harvest_trains(demo_scene, gt, model_file, tmp_p
     printed = capsys.readouterr().out
     assert code == 0, printed
     data = json.loads(out.read_text())
-    assert data["checker"].startswith("deepcollide") and data["exact"]
+    assert data["checker"].startswith("deepcollide") and data["exact"] and data["motion_check"] == "doubling"
     v = data["verification"]
     assert v["valid"] and v["ground_truth_checks"] >= v["initial"]["states_checked"]
     w = np.array(data["waypoints"])
@@ -155,3 +174,15 @@ def test_each_learned_checker_and_preset_repaired(demo_scene, gt, model, fastron
     np.testing.assert_array_equal(w[0], start)
     np.testing.assert_array_equal(w[-1], goal)
     assert np.all(w >= demo_scene.lower) and np.all(w <= demo_scene.upper)
+
+
+def test_cli_motion_batches_option(model_file, tmp_path, capsys):
+    out = tmp_path / "one.json"
+    code = main(["plan", "--scene", "demo", "--checker", str(model_file), "--start", "random", "--goal", "random",
+                 "--seed", "5", "--time", "10", "--motion-batches", "one", "-o", str(out)])
+    assert code == 0, capsys.readouterr().out
+    assert json.loads(out.read_text())["motion_check"] == "one call"
+    with pytest.raises(SystemExit):
+        main(["plan", "--scene", "demo", "--checker", str(model_file), "--start", "random", "--goal", "random",
+              "--motion-batches", "0,2", "-o", str(out)])
+    assert "--motion-batches: expected 'doubling', 'one' or comma-separated batch sizes >= 1" in capsys.readouterr().err

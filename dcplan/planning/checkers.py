@@ -153,6 +153,39 @@ def bisection_order(n: int) -> tuple[int, ...]:
     return tuple(order)
 
 
+#: Motion-check schedule: batches of 1, 2, 4, ... states (see :class:`BatchedMotionValidator`).
+DOUBLING = "doubling"
+#: The schedule :func:`install` and :func:`~dcplan.planning.plan.plan` use unless told otherwise.
+#: Measured (benchmarks/checker_cost.py, pareto-0): RRTConnect with DeepCollide 2.4x faster than
+#: one call per edge, with the same answers (97 % of its edges are invalid and mostly end in
+#: collision).
+DEFAULT_STAGES: str = DOUBLING
+
+
+def validate_stages(stages: Any) -> tuple[int, ...] | str:
+    """``stages`` checked: :data:`DOUBLING` or a tuple of batch sizes >= 1."""
+    if isinstance(stages, str):
+        if stages != DOUBLING:
+            raise ValueError(f"stages: expected {DOUBLING!r} or a tuple of sizes >= 1, got {stages!r}")
+        return stages
+    sizes = tuple(int(k) for k in stages)
+    if any(k < 1 for k in sizes):
+        raise ValueError(f"stages: expected sizes >= 1, got {stages}")
+    return sizes
+
+
+def stage_sizes(stages: tuple[int, ...] | str, n: int) -> tuple[int, ...]:
+    """Batch sizes for an edge of ``n`` states: the leading ``stages`` (or 1, 2, 4, ...), then the rest."""
+    if stages == DOUBLING:
+        sizes, k, done = [], 1, 0
+        while done < n:
+            sizes.append(min(k, n - done))
+            done += sizes[-1]
+            k *= 2
+        return tuple(sizes)
+    return (*stages, n)
+
+
 class BatchedMotionValidator(ob.MotionValidator):
     """Edge checks at the space's resolution, all interpolated states in one batched call.
 
@@ -165,7 +198,9 @@ class BatchedMotionValidator(ob.MotionValidator):
         stages: sizes of leading batches taken in the discrete validator's (coarse-to-fine) order
             before one batch of all remaining states; the check stops after the first batch with a
             collision. ``()`` (default): the whole edge in one call. ``(1,)``: the edge's end
-            state first (most invalid motions end in collision), then the rest. The answer is the
+            state first (most invalid motions end in collision), then the rest. ``"doubling"``
+            (:data:`DOUBLING`): batches of 1, 2, 4, ... states, so an invalid edge costs about as
+            many states as the sequential walk and a valid one log2(n) calls. The answer is the
             same either way; only the number of calls and of states checked changes.
     """
 
@@ -176,7 +211,7 @@ class BatchedMotionValidator(ob.MotionValidator):
         counts: CheckCounts | None = None,
         recorder: Recorder | None = None,
         sequential: bool | None = None,
-        stages: tuple[int, ...] = (),
+        stages: tuple[int, ...] | str = (),
     ) -> None:
         super().__init__(js.si)
         self.dof = js.dof
@@ -187,9 +222,18 @@ class BatchedMotionValidator(ob.MotionValidator):
         self.sequential = is_exact(checker) if sequential is None else bool(sequential)
         self._check = checker.check
         self._one = single_state_function(checker)
-        if any(int(k) < 1 for k in stages):
-            raise ValueError(f"stages: expected sizes >= 1, got {stages}")
-        self.stages = tuple(int(k) for k in stages)
+        self.stages = validate_stages(stages)
+
+    @property
+    def schedule(self) -> str:
+        """How edges are checked, in words: "sequential", "doubling", "one call" or "batches 1,4 then the rest"."""
+        if self.sequential:
+            return "sequential"
+        if isinstance(self.stages, str):
+            return self.stages
+        if not self.stages:
+            return "one call"
+        return "batches " + ",".join(map(str, self.stages)) + " then the rest"
 
     def edge_states(self, s1: Any, s2: Any) -> NDArray[np.float64]:
         """The states (n, dof) this validator checks for the motion s1 -> s2."""
@@ -213,7 +257,7 @@ class BatchedMotionValidator(ob.MotionValidator):
         elif self.stages and len(q) > 1:
             order = np.asarray(bisection_order(len(q))) - 1
             valid, lo = True, 0
-            for size in (*self.stages, len(q)):
+            for size in stage_sizes(self.stages, len(q)):
                 chunk = q[order[lo : lo + size]]
                 if len(chunk) == 0:
                     break
@@ -251,9 +295,13 @@ def install(
     checker: Any,
     record: bool = False,
     sequential: bool | None = None,
-    stages: tuple[int, ...] = (),
+    stages: tuple[int, ...] | str = DEFAULT_STAGES,
 ) -> Installed:
     """Install a validity checker and a batched motion validator backed by ``checker`` on ``js.si``.
+
+    ``stages``: the motion validator's batch schedule (default :data:`DEFAULT_STAGES`; ``()``:
+    every edge in one batched call); ground truth is walked state by state unless ``sequential``
+    is False.
 
     Both objects are kept referenced by ``js`` (OMPL holds them only through the binding).
     """

@@ -14,7 +14,7 @@ from ompl import util as ou
 
 from ..errors import ConfigurationError, PlanningError
 from ..scene import Scene
-from .checkers import CheckCounts, Recorder, install, is_exact, single_state_function
+from .checkers import DEFAULT_STAGES, CheckCounts, Recorder, install, is_exact, single_state_function
 from .presets import DEFAULT_PRESET, Preset, load_preset
 from .space import JointSpace
 
@@ -85,6 +85,8 @@ class PlanResult:
         counts: states, motions and motion states the checker was asked about (planning and
             simplification together).
         resolution: motion-check resolution, radians (Euclidean in joint space).
+        motion_check: how edges were checked: "sequential" (ground truth, state by state),
+            "doubling", "one call" or the leading batch sizes.
         recorder: every state checked, with the checker's answer (when asked to record).
     """
 
@@ -106,6 +108,7 @@ class PlanResult:
     resolution: float
     raw_waypoints: int
     checker_is_exact: bool = False
+    motion_check: str = ""
     recorder: Recorder | None = field(default=None, repr=False)
     verification: dict[str, Any] | None = None
 
@@ -138,6 +141,7 @@ class PlanResult:
             "raw_waypoints": self.raw_waypoints,
             "path_length_rad": self.length,
             "checker_counts": self.counts.as_dict(),
+            "motion_check": self.motion_check,
             "waypoints": self.waypoints.tolist(),
             "verification": self.verification,
         }
@@ -159,7 +163,7 @@ def plan(
     name: str | None = None,
     segment_fraction: float | None = None,
     stop_on_first: bool = False,
-    stages: tuple[int, ...] = (),
+    stages: tuple[int, ...] | str = DEFAULT_STAGES,
 ) -> PlanResult:
     """Plan from ``start`` to ``goal`` (each (dof,) radians) with ``checker`` inside OMPL.
 
@@ -174,8 +178,9 @@ def plan(
         segment_fraction: overrides the preset's ``longest_valid_segment_fraction``.
         stop_on_first: stop as soon as an exact solution exists (optimising planners included);
             ``time`` stays the upper limit.
-        stages: leading batch sizes of the motion validator (see
-            :class:`~dcplan.planning.checkers.BatchedMotionValidator`); ``()``: one call per edge.
+        stages: the motion validator's batch schedule (see
+            :class:`~dcplan.planning.checkers.BatchedMotionValidator`): ``"doubling"`` (default),
+            ``()`` for one call per edge, or leading batch sizes.
 
     Raises:
         ConfigurationError: start or goal has the wrong length or lies outside the limits.
@@ -257,6 +262,7 @@ def plan(
         resolution=js.resolution,
         raw_waypoints=raw,
         checker_is_exact=is_exact(checker),
+        motion_check=inst.motion.schedule,
         recorder=inst.recorder,
     )
 
