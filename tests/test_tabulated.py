@@ -49,7 +49,7 @@ def test_tabulated_scores_match_the_exact_network(model, queries):
     assert err.max() < 5e-3 * max(1.0, np.abs(exact).max())
     assert np.mean((approx > 0) == (exact > 0)) >= 0.998
     # A coarser table is measurably worse: the grid step is what sets the error.
-    coarse = TabulatedNetwork(model._folded, model.kinematics, step=0.2).score(queries)
+    coarse = TabulatedNetwork(model._folded, model.kinematics, step=0.1).score(queries)
     assert np.abs(coarse - exact).max() > 5 * err.max()
 
 
@@ -78,8 +78,9 @@ def test_exact_inference_switch(model, queries):
 
 
 def test_quantize_round_trip():
-    t = np.random.default_rng(0).normal(size=(3, 7, 2, 5)) * np.array([1.0, 100.0, 0.01])[:, None, None, None]
+    t = np.random.default_rng(0).normal(size=(3, 7, 5)) * np.array([1.0, 100.0, 0.01])[:, None, None]
     q, scale = quantize(t)
-    assert q.dtype == np.int16 and scale.shape == (3, 2)
-    back = q * scale[:, None, :, None]
-    assert np.all(np.abs(back - t) <= scale[:, None, :, None] / 2 + 1e-15)
+    assert q.dtype == np.int16 and scale.shape == (3,)
+    back = q * scale[:, None, None]
+    assert np.all(np.abs(back - t) <= scale[:, None, None] / 2 + 1e-15)
+    assert np.abs(q).max() == 32767

@@ -16,7 +16,7 @@ validation split; the epoch with the lowest validation loss is kept; training st
 Inference folds every BatchNorm into the Linear before it (float32), so the batched path is five
 GEMMs plus the encoding (no autograd: the folded tensors never require grad). Single states and
 batches of up to ``TABULATED_MAX`` configurations (what a planner asks) run one compiled kernel
-with the first layer tabulated per feature (:mod:`dcplan.models.tabulated`; scores within ~1e-3
+with the first layer tabulated per feature (:mod:`dcplan.models.tabulated`; scores within ~3e-3
 of the exact network's); set ``exact_inference = True`` on a model to use the GEMM path always.
 """
 
@@ -40,9 +40,10 @@ from .base import CollisionModel, require_tensors
 
 CHUNK = 8192  # configurations per inference chunk (bounds memory)
 #: Batches up to this size (and single states) run the tabulated kernel
-#: (:mod:`dcplan.models.tabulated`); larger ones the exact GEMM path. Measured on pareto-0
-#: (W = 256, one thread): equal cost near 35 configurations, GEMM twice as fast at 256.
-TABULATED_MAX = 40
+#: (:mod:`dcplan.models.tabulated`); larger ones the exact GEMM path. Measured on pareto-0 (one
+#: thread, per state): W 256 tabulated 16 us on 35-state edges vs exact 26 us, equal near 200
+#: random states, exact 10.3 vs 12.6 at 4096; W 96 tabulated faster at every size.
+TABULATED_MAX = 128
 
 
 @dataclass
@@ -408,15 +409,12 @@ class DeepCollide(CollisionModel):
             assert self._folded is not None
             if not TabulatedNetwork.supports(self.kinematics):
                 return None
-            self._tab = TabulatedNetwork(self._folded, self.kinematics)
+            self._tab = TabulatedNetwork(self._folded, self.kinematics, gemm_context=self._inference_threads)
         return self._tab
 
     def _score_configurations(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
         tab = self.tabulated() if len(q) <= TABULATED_MAX else None
-        if tab is None:
-            return super()._score_configurations(q)
-        with self._inference_threads():
-            return tab.score(q)
+        return tab.score(q) if tab is not None else super()._score_configurations(q)
 
     def _score_configuration(self, q: NDArray[np.float64]) -> float:
         tab = self.tabulated()

@@ -3,12 +3,15 @@
 The folded network's first GEMM maps the encoding (2 L D values) to 2 W pre-activations. The
 encoding of feature d is sin(k sigma x_d), cos(k sigma x_d) for k = 1..L, so the GEMM is a sum over
 features of one-variable functions f_d(x_d) (2W,), each a trigonometric polynomial of degree L.
-Every f_d is tabulated with its exact derivative on a grid of ``step`` metres over the range
-feature d can reach (base position +- the summed link offsets), and evaluated by cubic Hermite
-interpolation: 4 table rows per feature instead of 2 L GEMM rows, with an error at most
-step^4 / 384 * max|f_d''''| (tens of microns of pre-activation at the default 2 cm; measured in
-``tests/test_tabulated.py`` and ``benchmarks/checker_cost.py``). The rest of the network (four
-W x W layers and the output) is exact.
+Every f_d is tabulated on a grid of ``step`` metres over the range feature d can reach (base
+position +- the summed link offsets), stored as int16 with one scale per feature, and read by
+linear interpolation: 2 table rows per feature instead of 2 L GEMM rows. The interpolation error
+is at most step^2 / 8 * max|f_d''|, the rounding error half a scale step per feature; measured on
+paper/pareto-0 (L 12, W 256, 5 mm grid): scores within 2.7e-3 of the exact network's (standard
+deviation 0.93), no decision changed among 3,000 uniform states (``tests/test_tabulated.py`` checks
+the bound on the demo scene). A cubic Hermite table (value and slope, 2 cm grid) was 10x more
+accurate but reads 4 rows per feature and measured 10-20 % slower per state. The rest of the
+network (four W x W layers and the output) is exact.
 
 One numba kernel runs FK (revolute-about-z chains, as the Kuka iiwa's), the table lookup and the
 MLP for each configuration, single-threaded, without Python overhead per layer. Large batches stay
@@ -17,17 +20,18 @@ on the exact torch GEMM path (:mod:`dcplan.models.deepcollide`).
 
 from __future__ import annotations
 
+import contextlib
 from typing import Any
 
 import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-STEP = 0.02  # table grid step, metres
+STEP = 0.005  # table grid step, metres
 #: Batches whose W x W layers need at least this many multiply-adds (N x W^2) run those layers as
-#: torch GEMMs: measured on this project's 2-core machine, the compiled matrix-vector loops cost
-#: ~3.4e-5 us per multiply-add and one-thread GEMMs ~1.9e-5 plus ~40 us per call.
-GEMM_WORK = 650_000
+#: torch GEMMs after the compiled lookup; smaller ones stay in the compiled matrix-vector loops.
+#: Measured on pareto-0 edges (one thread): equal cost near N = 8 for W 256 and N = 35 for W 96.
+GEMM_WORK = 400_000
 
 @njit(cache=True, fastmath=True, nogil=True)
 def _features(q, joints, base, origin, movable, com, x):  # type: ignore[no-untyped-def]
@@ -68,22 +72,19 @@ def _features(q, joints, base, origin, movable, com, x):  # type: ignore[no-unty
 
 @njit(cache=True, fastmath=True, nogil=True)
 def _first_layer(x, lo, inv_step, table, scale, c_enc, z):  # type: ignore[no-untyped-def]
-    """Pre-activations z (2W,) float32 of features x (F,): cubic Hermite lookup in the int16 table."""
+    """Pre-activations z (2W,) float32 of features x (F,): linear interpolation in the int16 table."""
     g_max = table.shape[1] - 2
     z[:] = c_enc
     for d in range(x.shape[0]):
         u = (x[d] - lo[d]) * inv_step
         i = min(max(int(np.floor(u)), 0), g_max)
         v = min(max(u - i, 0.0), 1.0)
-        v2 = v * v
-        v3 = v2 * v
-        a0 = np.float32(scale[d, 0] * (2.0 * v3 - 3.0 * v2 + 1.0))
-        b0 = np.float32(scale[d, 1] * (v3 - 2.0 * v2 + v))
-        a1 = np.float32(scale[d, 0] * (3.0 * v2 - 2.0 * v3))
-        b1 = np.float32(scale[d, 1] * (v3 - v2))
+        a0 = np.float32(scale[d] * (1.0 - v))
+        a1 = np.float32(scale[d] * v)
+        r0 = table[d, i]
+        r1 = table[d, i + 1]
         for o in range(z.shape[0]):
-            z[o] += (a0 * np.float32(table[d, i, 0, o]) + b0 * np.float32(table[d, i, 1, o])
-                     + a1 * np.float32(table[d, i + 1, 0, o]) + b1 * np.float32(table[d, i + 1, 1, o]))
+            z[o] += a0 * np.float32(r0[o]) + a1 * np.float32(r1[o])
 
 
 @njit(cache=True, fastmath=True, nogil=True)
@@ -139,8 +140,8 @@ def _unpack(dims, consts, weights):  # type: ignore[no-untyped-def]
     o += n_joints
     lo = consts[o : o + n_feat]
     o += n_feat
-    scale = consts[o : o + 2 * n_feat].reshape(n_feat, 2)
-    inv_step = consts[o + 2 * n_feat]
+    scale = consts[o : o + n_feat]
+    inv_step = consts[o + n_feat]
     ww = w * w
     c_enc = weights[: 2 * w]
     k = 2 * w
@@ -199,10 +200,10 @@ def feature_ranges(kinematics: Any) -> tuple[NDArray[np.float64], NDArray[np.flo
 
 
 def quantize(table: NDArray[np.float64]) -> tuple[NDArray[np.int16], NDArray[np.float64]]:
-    """int16 table (F, G, 2, M) and scales (F, 2) with ``table_int * scale ~= table`` (+-scale/2)."""
-    peak = np.abs(table).max(axis=(1, 3))  # (F, 2)
+    """int16 table (F, G, M) and scales (F,) with ``table_int * scale ~= table`` (+-scale/2)."""
+    peak = np.abs(table).max(axis=(1, 2))  # (F,)
     scale = np.where(peak > 0, peak / 32767.0, 1.0)
-    q = np.rint(table / scale[:, None, :, None])
+    q = np.rint(table / scale[:, None, None])
     return np.ascontiguousarray(q.astype(np.int16)), np.ascontiguousarray(scale)
 
 
@@ -214,9 +215,11 @@ class TabulatedNetwork:
         kinematics: the model's :class:`dcplan.kinematics.Kinematics` (lean chain required:
             every movable joint revolute about its z axis; check :meth:`supports` first).
         step: table grid step, metres.
+        gemm_context: a context-manager factory entered around the torch GEMMs of large batches
+            (DeepCollide passes the one that sets its inference thread count).
     """
 
-    def __init__(self, folded: Any, kinematics: Any, step: float = STEP) -> None:
+    def __init__(self, folded: Any, kinematics: Any, step: float = STEP, gemm_context: Any = None) -> None:
         if not self.supports(kinematics):
             raise ValueError("TabulatedNetwork: the chain has prismatic or non-z revolute joints")
         self.step = float(step)
@@ -225,10 +228,11 @@ class TabulatedNetwork:
         lo = lo - self.step
         n_grid = int(np.ceil((hi - lo).max() / self.step)) + 2
         self.lo = np.ascontiguousarray(lo)
-        # (F, G, 2, 2W) int16 (value, step x slope) and their scales (F, 2): table x scale = float.
-        self.table, self.scale = quantize(self._build(folded, lo, n_grid))
+        # (F, G, 2W) int16 and one scale per feature (F,): table x scale = f_d on the grid.
+        self.table, self.scale = self._build(folded, lo, n_grid)
         self.width = int(folded.width)
         self._folded = folded
+        self._gemm_context = gemm_context if gemm_context is not None else contextlib.nullcontext
         self._dims, self._consts, self._weights = self._pack(folded, kinematics)
         self._one = np.empty((1, kinematics.dof))
         self._out1 = np.empty(1)
@@ -238,7 +242,7 @@ class TabulatedNetwork:
 
         dims: arms, joints per chain (fixed included), movable joints per arm, features, W;
         consts (float64): base frames (A, 4, 4), joint origins (J, 4, 4), centre-of-mass offsets
-        (J, 3), movable flags (J,), feature lower bounds (F,), table scales (F, 2), 1 / step;
+        (J, 3), movable flags (J,), feature lower bounds (F,), table scales (F,), 1 / step;
         weights (float32): c_enc (2W), then (matrix W x W, bias W) for w2, w3, w4h, w5, then w6 (W), c6.
         """
         kin = kinematics
@@ -263,8 +267,8 @@ class TabulatedNetwork:
         """Memory held by the table, bytes."""
         return int(self.table.nbytes + self.scale.nbytes)
 
-    def _build(self, folded: Any, lo: NDArray[np.float64], n_grid: int) -> NDArray[np.float64]:
-        """Each feature's first-layer contribution and step x its slope on the grid: (F, G, 2, 2W)."""
+    def _build(self, folded: Any, lo: NDArray[np.float64], n_grid: int) -> tuple[NDArray[np.int16], NDArray[np.float64]]:
+        """Each feature's first-layer contribution f_d on the grid, quantized: (F, G, 2W) and scales (F,)."""
         n_feat, n_freq = folded.n_features, folded.L
         freq = folded.freq.numpy().astype(np.float64)  # (L,)
         w_enc = folded.w_enc.numpy().astype(np.float64)  # (2 L F, 2W): sin rows (k, d), then cos rows
@@ -272,20 +276,21 @@ class TabulatedNetwork:
         w_sin = w_enc[:half].reshape(n_freq, n_feat, -1)
         w_cos = w_enc[half:].reshape(n_freq, n_feat, -1)
         grid = lo[:, None] + self.step * np.arange(n_grid)[None, :]  # (F, G)
-        table = np.empty((n_feat, n_grid, 2, w_enc.shape[1]))
-        for d in range(n_feat):
+        table = np.empty((n_feat, n_grid, w_enc.shape[1]), dtype=np.int16)
+        scale = np.empty(n_feat)
+        for d in range(n_feat):  # one feature at a time: no (F, G, 2W) float64 temporary
             a = grid[d][:, None] * freq[None, :]  # (G, L)
-            s, c = np.sin(a), np.cos(a)
-            table[d, :, 0] = s @ w_sin[:, d] + c @ w_cos[:, d]
-            table[d, :, 1] = self.step * ((c * freq) @ w_sin[:, d] - (s * freq) @ w_cos[:, d])
-        return table
+            f = np.sin(a) @ w_sin[:, d] + np.cos(a) @ w_cos[:, d]
+            q, sc = quantize(f[None])
+            table[d], scale[d] = q[0], sc[0]
+        return table, scale
 
     def score(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
         """Scores (N,) float64 of configurations (N, dof) float64 radians.
 
         Batches with at least ``GEMM_WORK`` multiply-adds in the W x W layers run those layers as
-        torch GEMMs (on torch's current thread count) after the compiled lookup; smaller ones run
-        entirely in the compiled kernel.
+        torch GEMMs (inside ``gemm_context``) after the compiled lookup; smaller ones run entirely
+        in the compiled kernel.
         """
         q = np.ascontiguousarray(q, dtype=np.float64)
         if len(q) * self.width**2 >= GEMM_WORK:
@@ -293,7 +298,7 @@ class TabulatedNetwork:
 
             z = np.empty((len(q), 2 * self.width), dtype=np.float32)
             _first_layers(q, self._dims, self._consts, self.table, self._weights, z)
-            with torch.inference_mode():
+            with self._gemm_context(), torch.inference_mode():
                 return self._folded.rest(torch.from_numpy(z)).numpy().astype(np.float64)
         out = np.empty(len(q))
         _scores(q, self._dims, self._consts, self.table, self._weights, out)

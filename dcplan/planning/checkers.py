@@ -186,6 +186,14 @@ def stage_sizes(stages: tuple[int, ...] | str, n: int) -> tuple[int, ...]:
     return (*stages, n)
 
 
+@lru_cache(maxsize=4096)
+def staged_rows(stages: tuple[int, ...] | str, n: int) -> tuple[NDArray[np.intp], ...]:
+    """0-based rows of an ``n``-state edge per batch: :func:`bisection_order` cut by :func:`stage_sizes`."""
+    order = np.asarray(bisection_order(n), dtype=np.intp) - 1
+    bounds = np.cumsum((0,) + stage_sizes(stages, n))
+    return tuple(order[lo:hi] for lo, hi in zip(bounds[:-1], bounds[1:]) if hi > lo)
+
+
 class BatchedMotionValidator(ob.MotionValidator):
     """Edge checks at the space's resolution, all interpolated states in one batched call.
 
@@ -255,18 +263,20 @@ class BatchedMotionValidator(ob.MotionValidator):
                     valid = False
                     break
         elif self.stages and len(q) > 1:
-            order = np.asarray(bisection_order(len(q))) - 1
-            valid, lo = True, 0
-            for size in stage_sizes(self.stages, len(q)):
-                chunk = q[order[lo : lo + size]]
-                if len(chunk) == 0:
-                    break
-                hits = np.asarray(self._check(chunk), dtype=bool)
-                self.counts.motion_states += len(chunk)
+            valid = True
+            for rows in staged_rows(self.stages, len(q)):
+                if len(rows) == 1:  # one state: the checker's lean one-state path
+                    chunk = q[rows[0]]
+                    hit = bool(self._one(chunk))
+                    hits: Any = hit
+                else:
+                    chunk = q[rows]
+                    hits = np.asarray(self._check(chunk), dtype=bool)
+                    hit = bool(hits.any())
+                self.counts.motion_states += len(rows)
                 if self.recorder is not None:
                     self.recorder.add(chunk, hits)
-                lo += size
-                if hits.any():
+                if hit:
                     valid = False
                     break
         else:

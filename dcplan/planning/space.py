@@ -6,6 +6,7 @@ Configurations are (dof,) float64 radians, arms in scene order. OMPL states are 
 
 from __future__ import annotations
 
+from functools import lru_cache
 from typing import Any
 
 import numpy as np
@@ -85,8 +86,14 @@ def segment_count(a: NDArray[np.float64], b: NDArray[np.float64], resolution: fl
     return int(np.ceil(float(np.linalg.norm(np.asarray(b) - np.asarray(a))) / resolution))
 
 
+@lru_cache(maxsize=1024)
+def _fractions(n: int) -> NDArray[np.float64]:
+    """i / n for i = 1..n as a read-only column (n, 1)."""
+    t = (np.arange(1, n + 1, dtype=np.float64) / n)[:, None]
+    t.flags.writeable = False
+    return t
+
+
 def interpolate_edge(a: NDArray[np.float64], b: NDArray[np.float64], n: int) -> NDArray[np.float64]:
     """States a + (b - a) i / n for i = 1..n (n >= 1), shape (n, dof): what a discrete check visits."""
-    n = max(int(n), 1)
-    t = np.arange(1, n + 1, dtype=np.float64) / n
-    return a[None, :] + (b - a)[None, :] * t[:, None]
+    return a + (b - a) * _fractions(max(int(n), 1))
