@@ -212,6 +212,9 @@ def main(argv: list[str] | None = None) -> int:
     import torch
 
     torch.set_num_threads(args.threads)
+    for c in checkers.values():  # a model's own setting (default: all cores) would override it
+        if hasattr(getattr(c, "hp", None), "threads"):
+            c.hp.threads = args.threads
     test = sample_uniform(scene, 5000, seed=args.seed + TEST_SEED_OFFSET)
     rows: dict[str, dict[str, Any]] = {}
     for name, c in checkers.items():
