@@ -7,8 +7,10 @@ For configurations Q (N, dof) radians it gives:
 - :meth:`Kinematics.link_poses`: world poses of every URDF link frame (root included),
   shape (N, arms, links, 4, 4).
 
-All arms of a scene share one chain, so the work is vectorized over N and arms at once; the only
-Python loop is over the joints of one arm (7 for the Kuka iiwa).
+Features of chains whose movable joints all turn about their z axis (the Kuka iiwa) come from
+the compiled kernel of :mod:`dcplan.compiled_fk`, one configuration at a time in compiled code;
+other chains, and link poses, from numpy: all arms of a scene share one chain, so the work is
+vectorized over N and arms at once, the only Python loop over the joints of one arm.
 """
 
 from __future__ import annotations
@@ -22,7 +24,6 @@ from .urdf import MOVABLE, load_chain
 
 Z = np.array([0.0, 0.0, 1.0])
 BLOCK = 512  # configurations per block in :meth:`Kinematics.features`
-LEAN_MAX = 4  # up to this many configurations, :meth:`Kinematics.features` takes the lean path
 
 
 class Kinematics:
@@ -47,13 +48,14 @@ class Kinematics:
         self._z_axis = [bool(np.allclose(a, Z)) for a in self._axis]
         # Centre-of-mass offsets of the non-root links, in their link frames: (links-1, 3).
         self._com = np.array([link.com_xyz for link in chain.links[1:]], dtype=np.float64)
-        # Lean path for one configuration: homogeneous origins (J, 4, 4), base frames (A, 4, 4).
+        # Compiled path (dcplan.compiled_fk) for chains of revolute-about-z and fixed joints:
+        # homogeneous origins (J, 4, 4), base frames (A, 4, 4), movable flags (J,).
         self._lean = all(k != "prismatic" for k in self._kind) and all(
             z or k == "fixed" for z, k in zip(self._z_axis, self._kind)
         )
         self._origin_h = np.stack([homogeneous(r, t) for r, t in zip(self._origin_r, self._origin_t)])
         self._base_h = homogeneous(self._base_r, self._base_t)
-        self._movable_idx = np.array([j for j, k in enumerate(self._kind) if k in MOVABLE], dtype=np.intp)
+        self._movable = np.array([k in MOVABLE for k in self._kind], dtype=np.float64)
 
     def _frames(self, q: NDArray[np.float64]) -> tuple[list[NDArray[np.float64]], list[NDArray[np.float64]]]:
         """World rotations (N*A, 3, 3) and origins (N*A, 3) of each link frame, root first.
@@ -94,50 +96,37 @@ class Kinematics:
         q = q.reshape(-1, self.dof)
         return q, single
 
-    def _features_lean(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
-        """FK features (N, F) of a few configurations (N, dof): homogeneous 4x4 products, few numpy calls."""
-        n = len(q)
-        qa = q.reshape(n * self.n_arms, self.joints_per_arm)
-        c = np.cos(qa)[:, :, None]
-        s = np.sin(qa)[:, :, None]
-        o = self._origin_h[self._movable_idx]  # (K, 4, 4)
-        mv = np.empty((len(qa),) + o.shape)  # origin @ Rz(q) per movable joint: columns 0, 1 mix
-        mv[..., 0] = c * o[:, :, 0] + s * o[:, :, 1]
-        mv[..., 1] = c * o[:, :, 1] - s * o[:, :, 0]
-        mv[..., 2:] = o[..., 2:]
-        if len(self._movable_idx) == len(self._kind):
-            m = mv
-        else:
-            m = np.broadcast_to(self._origin_h, (len(qa),) + self._origin_h.shape).copy()
-            m[:, self._movable_idx] = mv
-        t = np.tile(self._base_h, (n, 1, 1))
-        frames = []
-        for j in range(len(self._kind)):
-            t = t @ m[:, j]
-            frames.append(t)
-        f = np.stack(frames, axis=1)  # (N*A, J, 4, 4): frames of links 1..J
-        out = (f[..., :3, :3] @ self._com[:, :, None])[..., 0] + f[..., :3, 3]
-        return out.reshape(n, self.n_features)
-
     def features_one(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
-        """FK features (21 x arms,) of one configuration (dof,) radians, by the lean path."""
+        """FK features (21 x arms,) of one configuration (dof,) radians."""
         return self.features(np.asarray(q, dtype=np.float64).reshape(1, self.dof))[0]
 
     def features(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
-        """FK features (N, 21 x arms) metres for configurations (N, dof) radians ((dof,) -> (21 x arms,))."""
+        """FK features (N, 21 x arms) metres for configurations (N, dof) radians ((dof,) -> (21 x arms,)).
+
+        Revolute-about-z chains (the Kuka iiwa) run the compiled kernel of :mod:`dcplan.compiled_fk`
+        (0.5 us per 3-arm configuration here, at any batch size); others the blocked numpy path.
+        """
         q, single = self._check(q)
+        if self._lean:
+            from .compiled_fk import com_features_batch
+
+            out = np.empty((len(q), self.n_features))
+            com_features_batch(np.ascontiguousarray(q), self.joints_per_arm, self._base_h, self._origin_h,
+                               self._movable, self._com, out)
+        else:
+            out = self.features_numpy(q)
+        return out[0] if single else out
+
+    def features_numpy(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
+        """FK features (N, F) of configurations (N, dof) by blocked numpy GEMMs (any chain)."""
         n = len(q)
-        if self._lean and n <= LEAN_MAX:
-            out = self._features_lean(q)
-            return out[0] if single else out
         out = np.empty((n * self.n_arms, self.n_links - 1, 3))
         for lo in range(0, n, BLOCK):  # blocks keep the working set in cache
             rs, ts = self._frames(q[lo : lo + BLOCK])
             rows = slice(lo * self.n_arms, (lo + len(rs[0]) // self.n_arms) * self.n_arms)
             for i in range(1, self.n_links):
                 out[rows, i - 1] = ts[i] + (rs[i].reshape(-1, 3) @ self._com[i - 1]).reshape(-1, 3)
-        out = out.reshape(n, self.n_features)
-        return out[0] if single else out
+        return out.reshape(n, self.n_features)
 
     def link_poses(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
         """World poses (N, arms, links, 4, 4) of every URDF link frame, root link first."""

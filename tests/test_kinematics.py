@@ -45,14 +45,14 @@ def test_batched_equals_single_and_root_is_base(pareto0):
         np.testing.assert_allclose(poses[:, a, 0, :3, 3], np.broadcast_to(arm.base, (3, 3)), atol=1e-12)
 
 
-def test_lean_path_equals_batched_path(pareto0):
-    """Up to LEAN_MAX configurations take the 4x4 lean path; it must agree with the blocked path."""
-    from dcplan.kinematics import LEAN_MAX
-
+def test_compiled_path_equals_numpy_path(pareto0):
+    """The compiled FK (revolute-about-z chains) agrees with the blocked numpy path at every size."""
     kin = Kinematics(pareto0)
-    q = uniform_samples(pareto0, 40, 5)
-    big = kin.features(q)
-    assert LEAN_MAX >= 1
-    for i in range(0, 40, LEAN_MAX):
-        np.testing.assert_allclose(kin.features(q[i : i + LEAN_MAX]), big[i : i + LEAN_MAX], atol=1e-12)
-    np.testing.assert_allclose(kin.features_one(q[9]), big[9], atol=1e-12)
+    assert kin._lean
+    q = uniform_samples(pareto0, 600, 5)  # more than one numpy block
+    ref = kin.features_numpy(q)
+    np.testing.assert_allclose(kin.features(q), ref, atol=1e-12)
+    for n in (1, 2, 7):
+        np.testing.assert_allclose(kin.features(q[:n]), ref[:n], atol=1e-12)
+    np.testing.assert_allclose(kin.features_one(q[9]), ref[9], atol=1e-12)
+    np.testing.assert_allclose(kin.features(q[::2]), ref[::2], atol=1e-12)  # a strided view
