@@ -44,6 +44,7 @@ from dcplan.dataset import sample_uniform
 from dcplan.files import atomic_write_text
 from dcplan.groundtruth import GroundTruth
 from dcplan.metrics import confusion
+from dcplan.models.deepcollide import FAST_SETTING
 from dcplan.planning import JointSpace, install, plan, random_query, verify_path
 from dcplan.planning.checkers import DOUBLING
 from dcplan.scene import Scene, load_scene
@@ -57,7 +58,7 @@ REPEATS = 5
 STAGED: tuple[tuple[int, ...] | str, ...] = ((1,), DOUBLING)
 
 PAPER = {"L": 12, "sigma": 1.0, "beta": 1.0, "width": 256}
-FAST = {"L": 8, "sigma": 1.0, "beta": 1.0, "width": 64}  # 83.6 % on pareto-0 vs 82.9 % for L 12, at the same cost
+FAST = {"sigma": 1.0, "beta": 1.0, **FAST_SETTING}  # L 8 / W 64: 83.6 % on pareto-0 (L 12 / W 64: 82.9 %)
 #: Fastron FK: the authors' gamma and support budget; beta 1 (their example's beta 100 calls most of
 #: a 70 %-occupied scene a collision, which leaves few start/goal pairs free under it).
 FASTRON = {"gamma": 10.0, "beta": 1.0, "max_support_points": 3000, "max_updates": 5000}

@@ -4,7 +4,7 @@ Measures, on one scene (default ``paper/pareto-0``), microseconds per configurat
 - ground truth in one process (``GroundTruth.check``, contact-point query, paper pair rules);
 - ground truth on a warm process pool (``LabelPool.label``, K = all cores by default), and on a
   cold one (``label(..., workers=K)``, which includes starting the K processes);
-- our batched FK features (numpy, from the URDF) at batch 4096;
+- our batched FK features (Kinematics.features, from the URDF: compiled for the iiwa) at batch 4096;
 - FK by looping PyBullet (resetJointState + getLinkStates with computeForwardKinematics),
 and the ratios between them. Each timing is the median of ``--repeats`` runs. Writes JSON and a
 Markdown table to ``--out`` (default ``results/groundtruth_kinematics``) and prints the table.
@@ -123,7 +123,7 @@ def main(argv: list[str] | None = None) -> dict:
         f"| ground truth, one process | {t_single * us:.1f} | {args.n_gt} configs, contact query |",
         f"| ground truth, pool (warm) | {t_pool * us:.1f} | {workers} workers, pool already started |",
         f"| ground truth, pool (cold) | {t_cold * us:.1f} | {workers} workers, incl. pool start-up |",
-        f"| FK batched (numpy, URDF) | {t_fk * us:.2f} | batch {args.batch}, features (N, {kin.n_features}) |",
+        f"| FK batched (Kinematics.features, URDF) | {t_fk * us:.2f} | batch {args.batch}, features (N, {kin.n_features}) |",
         f"| FK looping PyBullet | {t_loop * us:.1f} | {args.n_loop} configs, resetJointState + getLinkStates |",
         "",
         f"- FK speedup (loop / batched): **{result['fk_speedup']:.0f}x** (target >= 50x); max |error| {err:.1e} m",

@@ -4,6 +4,9 @@ The same features as :meth:`dcplan.kinematics.Kinematics.features` (every link's
 ordered arm, link, xyz), for chains whose movable joints all turn about their own z axis (the Kuka
 iiwa's); :meth:`Kinematics.features` uses it for such chains, and the one-state paths of the
 learned checkers call it inside their own kernels. Compiled on first use, cached on disk.
+
+numba's disk cache of a caller (:mod:`dcplan.models.tabulated`) does not notice edits to this
+module: after changing it, delete the ``*.nbi`` / ``*.nbc`` files under ``dcplan/**/__pycache__``.
 """
 
 from __future__ import annotations

@@ -39,6 +39,12 @@ from ..errors import ModelError
 from .base import CollisionModel, require_tensors
 
 CHUNK = 8192  # configurations per inference chunk (bounds memory)
+#: A fast DeepCollide setting for planning (the rest as the paper's): measured on paper/pareto-0
+#: (30k uniform samples, 5k test; benchmarks/checker_cost.py) 83.6 % accuracy vs 85.0 % for the
+#: paper's L 12 / W 256, with single-state checks ~3x and batched ones ~4x cheaper. L costs nothing
+#: at inference (the tabulated first layer reads 2 rows per feature whatever L is); W does.
+FAST_SETTING = {"L": 8, "width": 64}
+
 #: Batches up to this size (and single states) run the tabulated kernel
 #: (:mod:`dcplan.models.tabulated`); larger ones the exact GEMM path. Measured on pareto-0 (one
 #: thread, per state): W 256 tabulated 16 us on 35-state edges vs exact 26 us, equal near 200
