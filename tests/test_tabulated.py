@@ -60,6 +60,11 @@ def test_small_batches_and_single_states_use_the_kernel(model, queries):
     one = np.array([model.score_one(row) for row in q])
     np.testing.assert_allclose(one, tab, rtol=0, atol=1e-6)
     assert [model.collides_one(row) for row in q] == list(model.collides(q))
+    # Lists and strided views give the same answers as contiguous float64 rows.
+    assert model.collides_one(list(q[3])) == model.collides_one(q[3])
+    assert model.score_one(np.asfortranarray(q)[4]) == pytest.approx(tab[4], abs=1e-6)
+    with pytest.raises(Exception, match=r"expected shape \(14,\)"):
+        model.collides_one(q[:2])
     # Larger batches take the exact path.
     big = queries[: TABULATED_MAX + 1]
     np.testing.assert_array_equal(model.score(big), exact_scores(model, big))

@@ -271,6 +271,10 @@ class TabulatedNetwork:
 
     def score_one(self, q: NDArray[np.float64]) -> float:
         """Score of one configuration (dof,) radians, in the compiled kernel."""
-        self._one[0] = q
-        _scores(self._one, self._dims, self._consts, self.table, self._weights, self._out1)
+        if q.dtype == np.float64 and q.flags.c_contiguous:
+            row = q.reshape(1, -1)  # a view: no copy
+        else:
+            row = self._one
+            row[0] = q
+        _scores(row, self._dims, self._consts, self.table, self._weights, self._out1)
         return float(self._out1[0])
