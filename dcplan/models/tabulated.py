@@ -189,7 +189,6 @@ class TabulatedNetwork:
         if not self.supports(kinematics):
             raise ValueError("TabulatedNetwork: the chain has prismatic or non-z revolute joints")
         self.step = float(step)
-        self._kin = kinematics
         lo, hi = feature_ranges(kinematics)
         lo = lo - self.step
         n_grid = int(np.ceil((hi - lo).max() / self.step)) + 2

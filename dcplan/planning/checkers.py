@@ -3,11 +3,13 @@
 - :class:`CheckerValidity` answers OMPL's one-state ``isValid`` through the checker's lean
   single-state path (``collides_one`` when it has one).
 - :class:`BatchedMotionValidator` answers ``checkMotion(s1, s2)`` by interpolating the edge at the
-  space's resolution and checking all its states in one batched ``check`` call. It visits the same
-  states as OMPL's DiscreteMotionValidator (``validSegmentCount`` segments, states i/n for
-  i = 1..n; s1 is assumed valid) and so gives the same answer. Sequential checkers (ground truth)
-  are instead walked in the discrete validator's own bisection order and stop at the first
-  collision: the same answer, without checking states the discrete validator would not.
+  space's resolution and checking its states in batched ``check`` calls: all in one call, or in
+  stages taken in the discrete validator's order (``"doubling"``: 1, 2, 4, ... states, stopping at
+  the first batch with a collision; what :func:`install` uses). It visits the same states as OMPL's
+  DiscreteMotionValidator (``validSegmentCount`` segments, states i/n for i = 1..n; s1 is assumed
+  valid) and so gives the same answer. Sequential checkers (ground truth) are instead walked in the
+  discrete validator's own bisection order and stop at the first collision: the same answer,
+  without checking states the discrete validator would not.
 
 Both count what they were asked and can record every state they checked (for harvesting).
 """
@@ -156,7 +158,7 @@ def bisection_order(n: int) -> tuple[int, ...]:
 #: Motion-check schedule: batches of 1, 2, 4, ... states (see :class:`BatchedMotionValidator`).
 DOUBLING = "doubling"
 #: The schedule :func:`install` and :func:`~dcplan.planning.plan.plan` use unless told otherwise.
-#: Measured (benchmarks/checker_cost.py, pareto-0): RRTConnect with DeepCollide 2.4x faster than
+#: Measured (benchmarks/checker_cost.py, pareto-0): RRTConnect with DeepCollide 2.3x faster than
 #: one call per edge, with the same answers (97 % of its edges are invalid and mostly end in
 #: collision).
 DEFAULT_STAGES: str = DOUBLING
@@ -195,7 +197,7 @@ def staged_rows(stages: tuple[int, ...] | str, n: int) -> tuple[NDArray[np.intp]
 
 
 class BatchedMotionValidator(ob.MotionValidator):
-    """Edge checks at the space's resolution, all interpolated states in one batched call.
+    """Edge checks at the space's resolution: the interpolated states in one batched call, or staged.
 
     Args:
         js: the joint space (its ``validSegmentCount`` fixes the number of states per edge).
@@ -205,7 +207,8 @@ class BatchedMotionValidator(ob.MotionValidator):
             Default: sequential for ground truth, batched otherwise.
         stages: sizes of leading batches taken in the discrete validator's (coarse-to-fine) order
             before one batch of all remaining states; the check stops after the first batch with a
-            collision. ``()`` (default): the whole edge in one call. ``(1,)``: the edge's end
+            collision. ``()`` (this class's default; :func:`install` and ``plan()`` use
+            :data:`DEFAULT_STAGES`): the whole edge in one call. ``(1,)``: the edge's end
             state first (most invalid motions end in collision), then the rest. ``"doubling"``
             (:data:`DOUBLING`): batches of 1, 2, 4, ... states, so an invalid edge costs about as
             many states as the sequential walk and a valid one log2(n) calls. The answer is the
