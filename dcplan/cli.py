@@ -320,12 +320,13 @@ def load_checker(spec: str, scene: object, threshold: float | None = None) -> tu
             raise DcplanError("--threshold applies to a learned checker, not to groundtruth")
         return GroundTruth(scene), "groundtruth"  # type: ignore[arg-type]
     path = Path(spec)
-    if not path.exists() and spec.lower() in ("deepcollide", "fastron"):
-        from .cache import model_path
-        from .demo import DEMO_TRAIN, default_model
+    from .demo import DEFAULT_CHECKERS
+
+    if not path.exists() and spec.lower() in DEFAULT_CHECKERS:
+        from .demo import DEMO_TRAIN, default_model, default_model_path
 
         kind = spec.lower()
-        cached = model_path(scene, kind, DEMO_TRAIN, 0, {})  # type: ignore[arg-type]
+        cached = default_model_path(scene, kind, DEMO_TRAIN)  # type: ignore[arg-type]
         if not cached.exists():
             print(f"no cached {kind} model for {scene.name}: training one on {DEMO_TRAIN} uniform samples "  # type: ignore[attr-defined]
                   f"(as dcplan demo does) -> {cached}", file=sys.stderr, flush=True)
@@ -334,7 +335,8 @@ def load_checker(spec: str, scene: object, threshold: float | None = None) -> tu
             model.threshold = float(threshold)
         return model, f"{kind} ({cached})"
     if not path.exists():
-        raise DcplanError(f"--checker: {spec!r} is neither 'groundtruth', 'deepcollide', 'fastron' nor an existing model file")
+        raise DcplanError(f"--checker: {spec!r} is neither 'groundtruth', {', '.join(map(repr, DEFAULT_CHECKERS))} "
+                          "nor an existing model file")
     from .models import load_model
 
     model = load_model(path, scene)  # type: ignore[arg-type]
@@ -416,9 +418,10 @@ def cmd_plan(args: argparse.Namespace) -> int:
 def _register_plan(sub: argparse._SubParsersAction) -> None:
     pl = sub.add_parser("plan", help="plan a motion in OMPL with ground truth or a learned checker")
     pl.add_argument("--scene", required=True, help="short name or YAML file")
-    pl.add_argument("--checker", required=True, metavar="groundtruth|deepcollide|fastron|MODEL_FILE",
-                    help="'groundtruth' (PyBullet), a model file from 'dcplan train', or deepcollide/fastron: "
-                         "the cached model of 'dcplan demo' for this scene (trained on first use)")
+    pl.add_argument("--checker", required=True, metavar="groundtruth|deepcollide|deepcollide-fast|fastron|MODEL_FILE",
+                    help="'groundtruth' (PyBullet), a model file from 'dcplan train', or deepcollide / "
+                         "deepcollide-fast / fastron: the cached model of 'dcplan demo --checker NAME' for this "
+                         "scene (trained on first use)")
     pl.add_argument("--preset", default="RRTConnect",
                     help="planner preset: a name in planners/ (RRTConnect, RRT, PRM, PRMstar, RRTstar, "
                          "BITstar, KPIECE1) or a YAML file in MoveIt's ompl_planning.yaml shape")
@@ -673,7 +676,9 @@ def cmd_demo(args: argparse.Namespace) -> int:
 def _register_demo(sub: argparse._SubParsersAction) -> None:
     dm = sub.add_parser("demo", help="the main job end to end on a shipped scene: label, train, plan, verify, replay")
     dm.add_argument("--scene", default="demo", help="short name or YAML file (default: demo)")
-    dm.add_argument("--checker", choices=["deepcollide", "fastron"], default="deepcollide", help="learned checker")
+    dm.add_argument("--checker", choices=["deepcollide", "deepcollide-fast", "fastron"], default="deepcollide",
+                    help="learned checker: the paper's DeepCollide (default), the fast setting (L 8, width 64), "
+                         "or Fastron FK")
     dm.add_argument("-n", type=_count, default=20000, help="uniform training samples (default 20000)")
     dm.add_argument("--seed", type=int, default=0, help="seed of data, training, query and planning")
     dm.add_argument("--time", type=float, default=5.0, help="planning time limit, seconds")

@@ -28,9 +28,32 @@ DEMO_TRAIN = 20_000
 DEMO_TEST = 2_000
 
 
-def default_model(scene: Scene, kind: str, n: int = DEMO_TRAIN, seed: int = 0, progress: bool = False) -> tuple[Any, bool]:
-    """The cached ``kind`` model ("deepcollide" or "fastron") of ``scene``: (model, trained now)."""
-    return cached_model(scene, kind, n, seed, {}, progress=progress)
+#: Learned checkers the demo and ``dcplan plan --checker NAME`` train (or reuse) by name.
+DEFAULT_CHECKERS = ("deepcollide", "deepcollide-fast", "fastron")
+
+
+def default_spec(name: str) -> tuple[str, dict[str, Any]]:
+    """(model kind, settings) of a name in :data:`DEFAULT_CHECKERS`: the paper's DeepCollide, the
+    fast DeepCollide (:data:`dcplan.models.deepcollide.FAST_SETTING`) or Fastron FK."""
+    if name == "deepcollide-fast":
+        from .models.deepcollide import FAST_SETTING
+
+        return "deepcollide", dict(FAST_SETTING)
+    if name in DEFAULT_CHECKERS:
+        return name, {}
+    raise ValueError(f"checker: expected one of {', '.join(DEFAULT_CHECKERS)}, got {name!r}")
+
+
+def default_model_path(scene: Scene, name: str, n: int = DEMO_TRAIN, seed: int = 0) -> Path:
+    """Where the cached model of :func:`default_model` lives."""
+    kind, settings = default_spec(name)
+    return model_path(scene, kind, n, seed, settings)
+
+
+def default_model(scene: Scene, name: str, n: int = DEMO_TRAIN, seed: int = 0, progress: bool = False) -> tuple[Any, bool]:
+    """The cached model named ``name`` (see :data:`DEFAULT_CHECKERS`) of ``scene``: (model, trained now)."""
+    kind, settings = default_spec(name)
+    return cached_model(scene, kind, n, seed, settings, progress=progress)
 
 
 @dataclass
@@ -62,8 +85,8 @@ def run_demo(
     test = cached_uniform(scene, n_test, seed + TEST_SEED_OFFSET, progress=True)
     t_data = time.perf_counter() - t0
     log(f"      occupancy {100 * train.occupancy:.1f} % in collision ({t_data:.1f} s)")
-    cached = model_path(scene, kind, n_train, seed, {}).exists()
-    log(f"[2/5] {kind}: {'reusing the cached model' if cached else 'training'} ({model_path(scene, kind, n_train, seed, {})}) ...")
+    where = default_model_path(scene, kind, n_train, seed)
+    log(f"[2/5] {kind}: {'reusing the cached model' if where.exists() else 'training'} ({where}) ...")
     t1 = time.perf_counter()
     model, trained = default_model(scene, kind, n_train, seed, progress=True)
     t_train = time.perf_counter() - t1

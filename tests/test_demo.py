@@ -48,3 +48,29 @@ def test_plan_checker_name_uses_the_demo_cache(demo_scene, tmp_path, monkeypatch
     stamp = cached.stat().st_mtime_ns
     assert main(args) == 0
     assert cached.stat().st_mtime_ns == stamp  # reused, not retrained
+
+
+@pytest.mark.slow
+def test_plan_with_the_fast_deepcollide_by_name(demo_scene, tmp_path, monkeypatch):
+    """`--checker deepcollide-fast` trains (then reuses) the fast setting, cached apart from the paper's."""
+    from dcplan.cli import main
+    from dcplan.demo import default_model_path, default_spec
+    from dcplan.models.deepcollide import FAST_SETTING
+
+    assert default_spec("deepcollide-fast") == ("deepcollide", FAST_SETTING)
+    assert default_spec("deepcollide") == ("deepcollide", {})
+    with pytest.raises(ValueError, match="expected one of deepcollide, deepcollide-fast, fastron"):
+        default_spec("deepcollid")
+    monkeypatch.setenv("DCPLAN_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setattr("dcplan.demo.DEMO_TRAIN", 2000)
+    out = tmp_path / "p.json"
+    args = ["plan", "--scene", "demo", "--checker", "deepcollide-fast", "--start", "random", "--goal", "random",
+            "--repair", "-o", str(out)]
+    assert main(args) == 0
+    data = json.loads(out.read_text())
+    assert data["checker"].startswith("deepcollide-fast") and data["verification"]["valid"] is True
+    fast = default_model_path(demo_scene, "deepcollide-fast", 2000)
+    assert fast.exists() and fast != default_model_path(demo_scene, "deepcollide", 2000)
+    from dcplan.models import read_header
+
+    assert read_header(fast)["hyperparameters"]["width"] == FAST_SETTING["width"]

@@ -270,7 +270,7 @@ def test_cli_plan_writes_path_file(tmp_path, capsys, demo_scene):
         (["--start", "random", "--goal", "a,b"], "dcplan: error: --goal: expected 'random' or comma-separated"),
         (["--start", "random", "--goal", "random", "--preset", "Nope"], "dcplan: error: unknown preset 'Nope'"),
         (["--start", "random", "--goal", "random", "--checker", "missing.safetensors"],
-         "dcplan: error: --checker: 'missing.safetensors' is neither 'groundtruth', 'deepcollide', 'fastron' nor an existing model file"),
+         "dcplan: error: --checker: 'missing.safetensors' is neither 'groundtruth', 'deepcollide', 'deepcollide-fast', 'fastron' nor an existing model file"),
     ],
 )
 def test_cli_plan_errors(tmp_path, extra, message):
