@@ -89,3 +89,14 @@ def test_quantize_round_trip():
     back = q * scale[:, None, None]
     assert np.all(np.abs(back - t) <= scale[:, None, None] / 2 + 1e-15)
     assert np.abs(q).max() == 32767
+
+
+def test_threads_sharing_a_model_get_the_sequential_answers(model, queries):
+    """The kernel releases the GIL: concurrent one-state calls on one model must not share buffers."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    q = queries[:600]
+    sequential = [model.score_one(row) for row in q]
+    with ThreadPoolExecutor(4) as pool:
+        threaded = list(pool.map(model.score_one, q))
+    assert threaded == sequential

@@ -199,8 +199,6 @@ class TabulatedNetwork:
         self._folded = folded
         self._gemm_context = gemm_context if gemm_context is not None else contextlib.nullcontext
         self._dims, self._consts, self._weights = self._pack(folded, kinematics)
-        self._one = np.empty((1, kinematics.dof))
-        self._out1 = np.empty(1)
 
     def _pack(self, folded: Any, kinematics: Any) -> tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.float32]]:
         """The kernel's constants in three flat arrays.
@@ -270,10 +268,7 @@ class TabulatedNetwork:
 
     def score_one(self, q: NDArray[np.float64]) -> float:
         """Score of one configuration (dof,) radians, in the compiled kernel."""
-        if q.dtype == np.float64 and q.flags.c_contiguous:
-            row = q.reshape(1, -1)  # a view: no copy
-        else:
-            row = self._one
-            row[0] = q
-        _scores(row, self._dims, self._consts, self.table, self._weights, self._out1)
-        return float(self._out1[0])
+        row = np.ascontiguousarray(q, dtype=np.float64).reshape(1, -1)  # a view when q already is one
+        out = np.empty(1)  # per call: the kernel releases the GIL, so threads may share the model
+        _scores(row, self._dims, self._consts, self.table, self._weights, out)
+        return float(out[0])
