@@ -46,7 +46,7 @@ from dcplan.groundtruth import GroundTruth
 from dcplan.metrics import confusion
 from dcplan.models.deepcollide import FAST_SETTING
 from dcplan.planning import JointSpace, install, plan, random_query, verify_path
-from dcplan.planning.checkers import DOUBLING
+from dcplan.planning.checkers import DOUBLING, LEADING_SINGLES
 from dcplan.scene import Scene, load_scene
 
 #: Each cost measurement is repeated; the fastest pass is reported (as timeit does): on a shared
@@ -54,8 +54,9 @@ from dcplan.scene import Scene, load_scene
 REPEATS = 5
 
 #: Staged motion checks measured beside the one-call check (the same answers): the edge's end
-#: state first, then the rest; and batches of 1, 2, 4, ... states (invalid edges mostly stop early).
-STAGED: tuple[tuple[int, ...] | str, ...] = ((1,), DOUBLING)
+#: state first, then the rest; batches of 1, 2, 4, ... states; and 8 single states, then the rest
+#: (the default of dcplan.planning.install). Invalid edges mostly stop early.
+STAGED: tuple[tuple[int, ...] | str, ...] = ((1,), DOUBLING, LEADING_SINGLES)
 
 PAPER = {"L": 12, "sigma": 1.0, "beta": 1.0, "width": 256}
 FAST = {"sigma": 1.0, "beta": 1.0, **FAST_SETTING}  # L 8 / W 64: 83.6 % on pareto-0 (L 12 / W 64: 82.9 %)
@@ -231,7 +232,9 @@ def main(argv: list[str] | None = None) -> int:
             f"{row['motion']['us_per_motion']:.0f} us/motion")
         for stages in STAGED if name != "groundtruth" else ():
             staged = {k: v for k, v in row.items() if k != "motion"}
-            staged["checker"] = f"{name} {stages if isinstance(stages, str) else 'staged' + str(stages)}"
+            label = stages if isinstance(stages, str) else (
+                f"{len(stages)} singles" if len(stages) > 1 and set(stages) == {1} else "staged" + str(stages))
+            staged["checker"] = f"{name} {label}"
             staged["stages"] = stages
             staged["motion"] = motion_us(scene, c, random_edges(scene, args.edges, args.seed), stages)
             rows[staged["checker"]] = staged

@@ -295,7 +295,7 @@ def _parse_configuration(text: str, what: str, scene: object) -> "np.ndarray | N
 
 
 def _stages_arg(text: str) -> "tuple[int, ...] | str":
-    """``--motion-batches``: 'doubling', 'one' (one call per edge) or comma-separated sizes."""
+    """``--motion-batches``: 'doubling', 'one' (one call per edge) or comma-separated leading sizes."""
     text = text.strip().lower()
     if text == "doubling":
         return text
@@ -356,6 +356,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
         random_free_configuration,
         verify_and_repair,
     )
+    from .planning.checkers import DEFAULT_STAGES
     from .scene import load_scene
 
     scene = load_scene(args.scene)
@@ -373,7 +374,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
         ends.append(q)
     result = plan(scene, checker, ends[0], ends[1], preset=preset, time=args.time, seed=args.seed,
                   record=bool(args.harvest), ground_truth=gt if verify else None, name=label,
-                  stop_on_first=args.first, stages=args.motion_batches)
+                  stop_on_first=args.first,
+                  stages=DEFAULT_STAGES if args.motion_batches is None else args.motion_batches)
     print(f"{preset.name} with {label} in {scene.name}: {result.status.lower()} in "
           f"{result.planning_seconds:.3f} s (+{result.simplify_seconds:.3f} s simplifying), "
           f"{len(result.waypoints)} waypoints, length {result.length:.3f} rad")
@@ -434,10 +436,10 @@ def _register_plan(sub: argparse._SubParsersAction) -> None:
     pl.add_argument("--first", action="store_true",
                     help="stop at the first solution (optimising planners otherwise use all of --time)")
     pl.add_argument("--threshold", type=float, default=None, help="decision threshold of a learned checker")
-    pl.add_argument("--motion-batches", type=_stages_arg, default="doubling", metavar="doubling|one|K,K,...",
-                    help="how a learned checker gets an edge's states: batches of 1, 2, 4, ... stopping at the "
-                         "first collision (default), 'one' call per edge, or leading batch sizes then the rest; "
-                         "the answer is the same")
+    pl.add_argument("--motion-batches", type=_stages_arg, default=None, metavar="doubling|one|K,K,...",
+                    help="how a learned checker gets an edge's states, in OMPL's order, stopping at the first "
+                         "batch with a collision: leading batch sizes then the rest (default 1,1,1,1,1,1,1,1), "
+                         "'doubling' (1, 2, 4, ...), or 'one' call per edge; the answer is the same")
     pl.add_argument("--verify", action="store_true",
                     help="check the path densely with ground truth (start and goal must be free under it)")
     pl.add_argument("--verify-resolution", type=float, default=None, metavar="RAD",

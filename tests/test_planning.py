@@ -141,6 +141,12 @@ def test_stage_sizes():
     assert stage_sizes("doubling", 12) == (1, 2, 4, 5)
     assert stage_sizes("doubling", 15) == (1, 2, 4, 8)
     assert stage_sizes((1, 4), 12) == (1, 4, 12)
+    from dcplan.planning.checkers import staged_rows
+
+    rows = staged_rows((1,) * 8, 5)  # more leading stages than states: no empty batches
+    assert [len(r) for r in rows] == [1] * 5
+    assert sorted(np.concatenate(rows).tolist()) == [0, 1, 2, 3, 4]
+    assert [len(r) for r in staged_rows((1, 4), 12)] == [1, 4, 7]
     with pytest.raises(ValueError, match="stages: expected 'doubling' or a tuple"):
         validate_stages("halving")
     with pytest.raises(ValueError, match="expected sizes >= 1"):

@@ -61,7 +61,7 @@ def test_one_model_call_per_edge(demo_scene, model):
 def test_doubling_schedule_calls_log2_times_and_stops_early(demo_scene, model):
     counting = CountingChecker(model)
     js = JointSpace(demo_scene)
-    inst = install(js, counting)  # the default schedule: batches of 1, 2, 4, ...
+    inst = install(js, counting, stages="doubling")  # batches of 1, 2, 4, ...
     assert inst.motion.stages == "doubling"
     rng = np.random.default_rng(0)
     for _ in range(10):
@@ -79,8 +79,12 @@ def test_batched_validator_agrees_with_discrete_for_a_model(demo_scene, model):
     from dcplan.planning import CheckCounts, CheckerValidity
 
     batched, discrete, doubling = JointSpace(demo_scene), JointSpace(demo_scene), JointSpace(demo_scene)
+    default = JointSpace(demo_scene)
     install(batched, model, stages=())
     install(doubling, model, stages="doubling")
+    counting = CountingChecker(model)
+    inst = install(default, counting)  # 8 single states, then the rest (CountingChecker: all via check())
+    assert inst.motion.schedule == "8 single states then the rest"
     discrete.si.setStateValidityChecker(discrete.keep(CheckerValidity(discrete, model, CheckCounts())))
     discrete.si.setup()
     rng = np.random.default_rng(4)
@@ -91,6 +95,12 @@ def test_batched_validator_agrees_with_discrete_for_a_model(demo_scene, model):
         r = batched.si.checkMotion(batched.state(a), batched.state(e))
         assert r == discrete.si.checkMotion(discrete.state(a), discrete.state(e))
         assert r == doubling.si.checkMotion(doubling.state(a), doubling.state(e))
+        before = counting.calls
+        assert r == default.si.checkMotion(default.state(a), default.state(e))
+        n = len(inst.motion.edge_states(default.state(a), default.state(e)))
+        calls = counting.calls - before
+        expected = min(n, 8) + (n > 8)
+        assert (calls == expected) if r else (1 <= calls <= expected), (r, n, calls)
         answers.append(r)
     assert 0 < sum(answers) < 40
 
@@ -115,7 +125,7 @@ def test_cli_learned_repair_and_harvest_trains(demo_scene, gt, model_file, tmp_p
     printed = capsys.readouterr().out
     assert code == 0, printed
     data = json.loads(out.read_text())
-    assert data["checker"].startswith("deepcollide") and data["exact"] and data["motion_check"] == "doubling"
+    assert data["checker"].startswith("deepcollide") and data["exact"] and data["motion_check"] == "8 single states then the rest"
     v = data["verification"]
     assert v["valid"] and v["ground_truth_checks"] >= v["initial"]["states_checked"]
     w = np.array(data["waypoints"])

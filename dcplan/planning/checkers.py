@@ -4,8 +4,8 @@
   single-state path (``collides_one`` when it has one).
 - :class:`BatchedMotionValidator` answers ``checkMotion(s1, s2)`` by interpolating the edge at the
   space's resolution and checking its states in batched ``check`` calls: all in one call, or in
-  stages taken in the discrete validator's order (``"doubling"``: 1, 2, 4, ... states, stopping at
-  the first batch with a collision; what :func:`install` uses). It visits the same states as OMPL's
+  stages taken in the discrete validator's order, stopping at the first batch with a collision
+  (:data:`DEFAULT_STAGES`, what :func:`install` uses: 8 single states, then the rest). It visits the same states as OMPL's
   DiscreteMotionValidator (``validSegmentCount`` segments, states i/n for i = 1..n; s1 is assumed
   valid) and so gives the same answer. Sequential checkers (ground truth) are instead walked in the
   discrete validator's own bisection order and stop at the first collision: the same answer,
@@ -157,11 +157,15 @@ def bisection_order(n: int) -> tuple[int, ...]:
 
 #: Motion-check schedule: batches of 1, 2, 4, ... states (see :class:`BatchedMotionValidator`).
 DOUBLING = "doubling"
+#: Motion-check schedule: the first 8 states of the discrete validator's order (end state, middle,
+#: quarters, ...) one at a time through the lean one-state path, then the rest in one batch.
+LEADING_SINGLES: tuple[int, ...] = (1,) * 8
 #: The schedule :func:`install` and :func:`~dcplan.planning.plan.plan` use unless told otherwise.
-#: Measured (benchmarks/checker_cost.py, pareto-0): RRTConnect with DeepCollide 2.3x faster than
-#: one call per edge, with the same answers (97 % of its edges are invalid and mostly end in
-#: collision).
-DEFAULT_STAGES: str = DOUBLING
+#: Measured on pareto-0 (20 RRTConnect queries, paper DeepCollide, same answers throughout): 4.9x
+#: faster than ground truth with LEADING_SINGLES, 3.8-3.9x with DOUBLING, 1.8x with one call per
+#: edge; the fast setting ~27x with either staged schedule. Most edges a planner tries are invalid
+#: and collide at one of their first few states; the valid ones are checked in one batch.
+DEFAULT_STAGES: tuple[int, ...] | str = LEADING_SINGLES
 
 
 def validate_stages(stages: Any) -> tuple[int, ...] | str:
@@ -192,7 +196,7 @@ def stage_sizes(stages: tuple[int, ...] | str, n: int) -> tuple[int, ...]:
 def staged_rows(stages: tuple[int, ...] | str, n: int) -> tuple[NDArray[np.intp], ...]:
     """0-based rows of an ``n``-state edge per batch: :func:`bisection_order` cut by :func:`stage_sizes`."""
     order = np.asarray(bisection_order(n), dtype=np.intp) - 1
-    bounds = np.cumsum((0,) + stage_sizes(stages, n))
+    bounds = np.minimum(np.cumsum((0,) + stage_sizes(stages, n)), n)  # leading stages may exceed n
     return tuple(order[lo:hi] for lo, hi in zip(bounds[:-1], bounds[1:]) if hi > lo)
 
 
@@ -244,6 +248,8 @@ class BatchedMotionValidator(ob.MotionValidator):
             return self.stages
         if not self.stages:
             return "one call"
+        if set(self.stages) == {1}:
+            return f"{len(self.stages)} single states then the rest"
         return "batches " + ",".join(map(str, self.stages)) + " then the rest"
 
     def edge_states(self, s1: Any, s2: Any) -> NDArray[np.float64]:

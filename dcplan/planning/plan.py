@@ -86,7 +86,7 @@ class PlanResult:
             simplification together).
         resolution: motion-check resolution, radians (Euclidean in joint space).
         motion_check: how edges were checked: "sequential" (ground truth, state by state),
-            "doubling", "one call" or the leading batch sizes.
+            "8 single states then the rest" (the default), "doubling", "one call", ...
         recorder: every state checked, with the checker's answer (when asked to record).
     """
 
@@ -179,8 +179,9 @@ def plan(
         stop_on_first: stop as soon as an exact solution exists (optimising planners included);
             ``time`` stays the upper limit.
         stages: the motion validator's batch schedule (see
-            :class:`~dcplan.planning.checkers.BatchedMotionValidator`): ``"doubling"`` (default),
-            ``()`` for one call per edge, or leading batch sizes.
+            :class:`~dcplan.planning.checkers.BatchedMotionValidator`): leading batch sizes
+            (default :data:`~dcplan.planning.checkers.DEFAULT_STAGES`, 8 single states, then the
+            rest), ``"doubling"``, or ``()`` for one call per edge.
 
     Raises:
         ConfigurationError: start or goal has the wrong length or lies outside the limits.
