@@ -163,7 +163,8 @@ LEADING_SINGLES: tuple[int, ...] = (1,) * 8
 #: The schedule :func:`install` and :func:`~dcplan.planning.plan.plan` use unless told otherwise.
 #: Measured on pareto-0 (20 RRTConnect queries, paper DeepCollide, same answers throughout): 4.9x
 #: faster than ground truth with LEADING_SINGLES, 3.8-3.9x with DOUBLING, 1.8x with one call per
-#: edge; the fast setting ~27x with either staged schedule. Most edges a planner tries are invalid
+#: edge (benchmarks/checker_cost.py, median of 3 runs: 4.7x, 3.6x, 1.7x); the fast setting ~27x
+#: with either staged schedule. Most edges a planner tries are invalid
 #: and collide at one of their first few states; the valid ones are checked in one batch.
 DEFAULT_STAGES: tuple[int, ...] | str = LEADING_SINGLES
 
