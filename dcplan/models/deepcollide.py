@@ -426,13 +426,6 @@ class DeepCollide(CollisionModel):
         tab = self.tabulated()
         return tab.score_one(q) if tab is not None else super()._score_configuration(q)
 
-    def collides_one(self, q: Any) -> bool:
-        """True if one configuration (dof,) radians is in collision (what OMPL's isValid asks)."""
-        tab = self._tab
-        if tab is not None and type(q) is np.ndarray and q.shape == (self.scene.dof,) and not self.exact_inference:
-            return tab.score_one(q) > self.threshold  # the hot path: a validated float array, table built
-        return super().collides_one(q)
-
     # ----------------------------------------------------------------- files
 
     def _tensors(self) -> dict[str, NDArray[Any]]:
