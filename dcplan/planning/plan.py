@@ -88,6 +88,8 @@ class PlanResult:
         motion_check: how edges were checked: "sequential" (ground truth, state by state),
             "8 single states then the rest" (the default), "doubling", "one call", ...
         recorder: every state checked, with the checker's answer (when asked to record).
+        graph: with ``planner_data``, the planner's graph: vertex states (n, dof), edges (m, 2)
+            as vertex indices, and the indices of the start and goal vertices (-1 if absent).
     """
 
     scene: str
@@ -110,6 +112,7 @@ class PlanResult:
     checker_is_exact: bool = False
     motion_check: str = ""
     recorder: Recorder | None = field(default=None, repr=False)
+    graph: tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.int64]] | None = field(default=None, repr=False)
     verification: dict[str, Any] | None = None
 
     @property
@@ -164,6 +167,7 @@ def plan(
     segment_fraction: float | None = None,
     stop_on_first: bool = False,
     stages: tuple[int, ...] | str = DEFAULT_STAGES,
+    planner_data: bool = False,
 ) -> PlanResult:
     """Plan from ``start`` to ``goal`` (each (dof,) radians) with ``checker`` inside OMPL.
 
@@ -182,6 +186,7 @@ def plan(
             :class:`~dcplan.planning.checkers.BatchedMotionValidator`): leading batch sizes
             (default :data:`~dcplan.planning.checkers.DEFAULT_STAGES`, 8 single states, then the
             rest), ``"doubling"``, or ``()`` for one call per edge.
+        planner_data: also return the planner's graph (trees or roadmap) in ``result.graph``.
 
     Raises:
         ConfigurationError: start or goal has the wrong length or lies outside the limits.
@@ -228,6 +233,7 @@ def plan(
     planning_seconds = _time.perf_counter() - t0
     found = bool(pdef.hasSolution())
     exact = bool(pdef.hasExactSolution())
+    graph = _planner_graph(js, planner) if planner_data else None
     waypoints = np.zeros((0, scene.dof))
     raw = 0
     simplify_seconds = 0.0
@@ -265,7 +271,26 @@ def plan(
         checker_is_exact=is_exact(checker),
         motion_check=inst.motion.schedule,
         recorder=inst.recorder,
+        graph=graph,
     )
+
+
+def _planner_graph(js: JointSpace, planner: Any) -> tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.int64]]:
+    """The planner's graph: vertex states (n, dof), undirected edges (m, 2), [start, goal] indices."""
+    pd = ob.PlannerData(js.si)
+    planner.getPlannerData(pd)
+    n = pd.numVertices()
+    states = np.empty((n, js.dof))
+    edges: list[tuple[int, int]] = []
+    ends = np.array([-1, -1], dtype=np.int64)
+    for i in range(n):
+        states[i] = pd.getVertex(i).getState()[0 : js.dof]
+        edges.extend((i, j) for j in pd.getEdges(i) if i < j or i not in pd.getEdges(j))
+        if pd.isStartVertex(i) and ends[0] < 0:
+            ends[0] = i
+        if pd.isGoalVertex(i) and ends[1] < 0:
+            ends[1] = i
+    return states, np.asarray(edges, dtype=np.int64).reshape(-1, 2), ends
 
 
 def straight_line_collides(scene: Scene, checker: Any, a: Any, b: Any, resolution: float) -> bool:

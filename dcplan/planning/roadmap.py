@@ -1,0 +1,497 @@
+"""A persistent lazy roadmap: many queries in one static scene, ground truth spent once per edge.
+
+The roadmap is a graph in joint space whose vertices and edges carry what was learned about them:
+
+- the *prior* (a learned checker's verdict on an edge, computed lazily, only for edges a search
+  proposes), and
+- the *certificate* (ground truth's verdict: a vertex checked, an edge checked at the
+  verification resolution, i.e. every state ``a + (b - a) i / k``, ``k = ceil(|b - a| / res)``,
+  exactly the states :func:`~dcplan.planning.verify.verify_path` checks for that segment).
+
+A query connects start and goal to their nearest vertices and repeats: shortest path over the
+edges not known to collide (certified edges cost less, so proven routes are reused); the learned
+prior checks the proposed path's unchecked edges (cheap, batched) and removes those it calls
+colliding; ground truth checks the remaining vertices, then the edges in path order, each in the
+discrete validator's coarse-to-fine order, stopping at the first collision; a path whose every
+edge is certified is returned. When start and goal are not connected, the roadmap grows where the
+query goes: a short RRTConnect with the learned checker (corrected by every colliding state ground
+truth has found, and trusting ground truth near the endpoints) between them, its tree path added
+as a chain of vertices linked to their nearest neighbours; without a prior, uniform samples are
+added instead (a LazyPRM). Everything proven stays for later queries.
+
+Without a learned prior (``prior=None``) the same search is the prior-free lazy roadmap: every
+unchecked edge is presumed free, so ground truth does all the filtering.
+"""
+
+from __future__ import annotations
+
+import json
+import time as _time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import PlanningError
+from ..files import atomic_write_bytes
+from ..scene import Scene
+from .checkers import bisection_order, single_state_function
+from .space import interpolate_edge, segment_count
+
+UNKNOWN, FREE, COLLIDES = 0, 1, 2
+FORMAT = "dcplan-roadmap"
+VERSION = 1
+
+
+def edge_states(a: NDArray[np.float64], b: NDArray[np.float64], resolution: float) -> NDArray[np.float64]:
+    """The states (k, dof) that certify the segment a -> b at ``resolution`` (b included, a not)."""
+    return interpolate_edge(a, b, segment_count(a, b, resolution))
+
+
+def first_collision(
+    one: Any, q: NDArray[np.float64]
+) -> tuple[int | None, int]:
+    """Walk the states ``q`` (k, dof) of an edge coarse to fine with a one-state checker ``one``.
+
+    Returns (row of the first colliding state found or None, states checked).
+    """
+    checked = 0
+    for i in bisection_order(len(q)):
+        checked += 1
+        if one(q[i - 1]):
+            return i - 1, checked
+    return None, checked
+
+
+class CorrectedChecker:
+    """A learned checker corrected by ground truth: ``check(Q) -> bool[N]`` (True = collision).
+
+    - within ``trust_radius`` rad of an ``anchor`` (the query's start and goal, free by the user's
+      word and ground truth's) ground truth answers;
+    - within ``hit_radius`` rad of a state ground truth found colliding, the answer is collision;
+    - elsewhere the model answers.
+    """
+
+    def __init__(
+        self,
+        model: Any,
+        ground_truth: Any,
+        anchors: NDArray[np.float64],
+        hits: NDArray[np.float64],
+        trust_radius: float,
+        hit_radius: float,
+    ) -> None:
+        self.model, self.ground_truth = model, ground_truth
+        self.anchors = np.asarray(anchors, dtype=np.float64).reshape(-1, np.shape(anchors)[-1])
+        self.hits = np.asarray(hits, dtype=np.float64).reshape(-1, self.anchors.shape[1])
+        self.trust_radius, self.hit_radius = float(trust_radius), float(hit_radius)
+        self._model_one = single_state_function(model)
+        self._gt_one = single_state_function(ground_truth)
+        self.ground_truth_checks = 0
+
+    def _near(self, q: NDArray[np.float64], pts: NDArray[np.float64], r: float) -> NDArray[np.bool_]:
+        if len(pts) == 0 or r <= 0:
+            return np.zeros(len(q), dtype=bool)
+        d2 = ((q[:, None, :] - pts[None, :, :]) ** 2).sum(axis=2)
+        return d2.min(axis=1) < r * r
+
+    def check(self, q: NDArray[np.float64]) -> NDArray[np.bool_]:
+        q = np.asarray(q, dtype=np.float64).reshape(-1, self.anchors.shape[1])
+        trusted = self._near(q, self.anchors, self.trust_radius)
+        out = np.zeros(len(q), dtype=bool)
+        if trusted.any():
+            out[trusted] = np.asarray(self.ground_truth.check(q[trusted]), dtype=bool)
+            self.ground_truth_checks += int(trusted.sum())
+        rest = ~trusted
+        if rest.any():
+            out[rest] = np.asarray(self.model.check(q[rest]), dtype=bool) | self._near(q[rest], self.hits, self.hit_radius)
+        return out
+
+    def collides_one(self, q: NDArray[np.float64]) -> bool:
+        if len(self.anchors) and self.trust_radius > 0:
+            if float(((self.anchors - q) ** 2).sum(axis=1).min()) < self.trust_radius**2:
+                self.ground_truth_checks += 1
+                return bool(self._gt_one(q))
+        if self._model_one(q):
+            return True
+        if len(self.hits) and self.hit_radius > 0:
+            return bool(float(((self.hits - q) ** 2).sum(axis=1).min()) < self.hit_radius**2)
+        return False
+
+
+@dataclass
+class QueryReport:
+    """What one roadmap query did.
+
+    Attributes:
+        found: a path with every edge certified by ground truth was returned.
+        waypoints: (n, dof) radians, the roadmap path (empty when not found).
+        rounds: searches run; grown: growth steps; seconds: wall time of the whole query.
+        ground_truth_checks: by phase: "endpoints", "vertices", "edges", "growth" (ground truth
+            inside the endpoints' trust radius while growing).
+        model_states: states the learned prior was asked about (edges and growth).
+        edges_rejected_by_prior / edges_rejected_by_ground_truth / edges_certified: counts in
+            this query; reused_edges: certified edges of the returned path proven by earlier queries.
+    """
+
+    found: bool
+    waypoints: NDArray[np.float64]
+    rounds: int = 0
+    grown: int = 0
+    seconds: float = 0.0
+    ground_truth_checks: dict[str, int] = field(default_factory=dict)
+    model_states: int = 0
+    edges_rejected_by_prior: int = 0
+    edges_rejected_by_ground_truth: int = 0
+    edges_certified: int = 0
+    reused_edges: int = 0
+    path_edges: int = 0
+    growth_seconds: float = 0.0
+
+    @property
+    def total_ground_truth_checks(self) -> int:
+        return int(sum(self.ground_truth_checks.values()))
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "found": self.found,
+            "rounds": self.rounds,
+            "grown": self.grown,
+            "seconds": self.seconds,
+            "growth_seconds": self.growth_seconds,
+            "ground_truth_checks": dict(self.ground_truth_checks),
+            "ground_truth_checks_total": self.total_ground_truth_checks,
+            "model_states": self.model_states,
+            "edges_rejected_by_prior": self.edges_rejected_by_prior,
+            "edges_rejected_by_ground_truth": self.edges_rejected_by_ground_truth,
+            "edges_certified": self.edges_certified,
+            "reused_edges": self.reused_edges,
+            "path_edges": self.path_edges,
+        }
+
+
+class LazyRoadmap:
+    """A persistent lazy roadmap of one scene (see the module docstring).
+
+    Args:
+        scene: the scene (its fingerprint binds a saved roadmap).
+        resolution: certification resolution of edges, radians (the verification resolution:
+            a quarter of the planning resolution by default in the callers).
+        prior: a learned checker (``check(Q) -> bool[N]``) used as the edge prior, or None for
+            the prior-free lazy roadmap.
+        prior_resolution: spacing of the states the prior checks on an edge, radians.
+        neighbors: edges from each new vertex to its nearest vertices.
+        certified_discount: weight factor of certified edges in the search (< 1 prefers reuse).
+        trust_radius: while growing, ground truth answers within this distance (rad) of the start
+            and goal (the model may wrongly call a user's free endpoint colliding).
+        hit_radius: while growing, states within this distance (rad) of a state ground truth found
+            colliding count as colliding.
+        seed: seeds the roadmap's own sampling.
+    """
+
+    def __init__(
+        self,
+        scene: Scene,
+        resolution: float,
+        prior: Any = None,
+        prior_resolution: float | None = None,
+        neighbors: int = 10,
+        certified_discount: float = 0.5,
+        trust_radius: float = 1.0,
+        hit_radius: float = 0.25,
+        grow_time: float = 0.5,
+        grow_samples: int = 200,
+        tree_neighbors: int = 5,
+        seed: int = 0,
+    ) -> None:
+        if not resolution > 0:
+            raise PlanningError(f"resolution: expected a positive number of radians, got {resolution}")
+        if neighbors < 1:
+            raise PlanningError(f"neighbors: expected an integer >= 1, got {neighbors}")
+        self.scene = scene
+        self.dof = scene.dof
+        self.resolution = float(resolution)
+        self.prior = prior
+        self.prior_resolution = float(prior_resolution or 4 * resolution)
+        self.neighbors = int(neighbors)
+        self.certified_discount = float(certified_discount)
+        self.trust_radius = float(trust_radius)
+        self.hit_radius = float(hit_radius)
+        self.grow_time = float(grow_time)
+        self.grow_samples = int(grow_samples)
+        self.tree_neighbors = int(tree_neighbors)
+        self.rng = np.random.default_rng(seed)
+        self._seed = int(seed)
+        self.q = np.zeros((0, self.dof))
+        self.v_gt = np.zeros(0, dtype=np.int8)
+        self.ea = np.zeros(0, dtype=np.int64)
+        self.eb = np.zeros(0, dtype=np.int64)
+        self.elen = np.zeros(0)
+        self.e_prior = np.zeros(0, dtype=np.int8)
+        self.e_gt = np.zeros(0, dtype=np.int8)
+        self.hits = np.zeros((0, self.dof))
+        self._edge_index: dict[tuple[int, int], int] = {}
+        self._csr: Any = None
+        self.queries = 0
+
+    # ------------------------------------------------------------------ graph
+
+    @property
+    def n_vertices(self) -> int:
+        return len(self.q)
+
+    @property
+    def n_edges(self) -> int:
+        return len(self.ea)
+
+    def add_vertices(self, q: NDArray[np.float64], gt_state: int = UNKNOWN) -> NDArray[np.int64]:
+        """Append vertices (k, dof); returns their indices."""
+        q = np.asarray(q, dtype=np.float64).reshape(-1, self.dof)
+        first = len(self.q)
+        self.q = np.concatenate([self.q, q])
+        self.v_gt = np.concatenate([self.v_gt, np.full(len(q), gt_state, dtype=np.int8)])
+        return np.arange(first, first + len(q), dtype=np.int64)
+
+    def add_edges(self, pairs: list[tuple[int, int]], prior: int = UNKNOWN) -> None:
+        """Add undirected edges (i, j) not present yet (self-loops ignored)."""
+        new_a, new_b = [], []
+        for i, j in pairs:
+            i, j = int(i), int(j)
+            if i == j:
+                continue
+            key = (min(i, j), max(i, j))
+            if key in self._edge_index:
+                continue
+            self._edge_index[key] = len(self.ea) + len(new_a)
+            new_a.append(key[0])
+            new_b.append(key[1])
+        if not new_a:
+            return
+        a, b = np.asarray(new_a, dtype=np.int64), np.asarray(new_b, dtype=np.int64)
+        self.ea = np.concatenate([self.ea, a])
+        self.eb = np.concatenate([self.eb, b])
+        self.elen = np.concatenate([self.elen, np.linalg.norm(self.q[a] - self.q[b], axis=1)])
+        self.e_prior = np.concatenate([self.e_prior, np.full(len(a), prior, dtype=np.int8)])
+        self.e_gt = np.concatenate([self.e_gt, np.zeros(len(a), dtype=np.int8)])
+        self._csr = None
+
+    def connect(self, idx: NDArray[np.int64], k: int | None = None) -> None:
+        """Edges from each vertex in ``idx`` to its ``k`` nearest vertices not known to collide."""
+        k = self.neighbors if k is None else k
+        usable = np.flatnonzero(self.v_gt != COLLIDES)
+        kk = min(k, len(usable) - 1)
+        if kk < 1 or len(idx) == 0:
+            return
+        pts = self.q[usable]
+        sq = (pts**2).sum(axis=1)
+        pairs: list[tuple[int, int]] = []
+        for start in range(0, len(idx), 512):
+            chunk = np.asarray(idx[start : start + 512])
+            x = self.q[chunk]
+            d2 = (x**2).sum(axis=1)[:, None] + sq[None, :] - 2.0 * x @ pts.T
+            d2[usable[None, :] == chunk[:, None]] = np.inf
+            nn = np.argpartition(d2, kk - 1, axis=1)[:, :kk]
+            for r, v in enumerate(chunk):
+                pairs.extend((int(v), int(usable[j])) for j in nn[r] if np.isfinite(d2[r, j]))
+        self.add_edges(pairs)
+
+    def _graph(self, use_prior: bool) -> Any:
+        from scipy.sparse import csr_matrix
+
+        ok = self.e_gt != COLLIDES
+        if use_prior:
+            ok &= self.e_prior != COLLIDES
+        ok &= (self.v_gt[self.ea] != COLLIDES) & (self.v_gt[self.eb] != COLLIDES)
+        w = np.where(self.e_gt == FREE, self.certified_discount, 1.0) * self.elen + 1e-9
+        a, b, w = self.ea[ok], self.eb[ok], w[ok]
+        n = self.n_vertices
+        return csr_matrix((np.r_[w, w], (np.r_[a, b], np.r_[b, a])), shape=(n, n))
+
+    def shortest_path(self, s: int, g: int, use_prior: bool = True) -> list[int] | None:
+        """Vertex indices of the cheapest s -> g path over usable edges, or None."""
+        from scipy.sparse.csgraph import dijkstra
+
+        if self.n_edges == 0:
+            return None
+        dist, pred = dijkstra(self._graph(use_prior), directed=False, indices=s, return_predecessors=True)
+        if not np.isfinite(dist[g]):
+            return None
+        path = [g]
+        while path[-1] != s:
+            path.append(int(pred[path[-1]]))
+        return path[::-1]
+
+    def edge_id(self, i: int, j: int) -> int:
+        return self._edge_index[(min(i, j), max(i, j))]
+
+    # ------------------------------------------------------------------ query
+
+    def query(
+        self,
+        ground_truth: Any,
+        start: NDArray[np.float64],
+        goal: NDArray[np.float64],
+        time: float = 10.0,
+        max_rounds: int = 10_000,
+    ) -> QueryReport:
+        """Find a path start -> goal whose every edge ground truth certifies (see the module doc).
+
+        ``start`` and ``goal`` (dof,) radians must be free under ground truth (PlanningError if not).
+        Returns a :class:`QueryReport`; ``found`` False when ``time`` seconds ran out.
+        """
+        if not time > 0:
+            raise PlanningError(f"time: expected a positive number of seconds, got {time}")
+        t0 = _time.perf_counter()
+        gt_one = single_state_function(ground_truth)
+        rep = QueryReport(found=False, waypoints=np.zeros((0, self.dof)),
+                          ground_truth_checks={"endpoints": 0, "vertices": 0, "edges": 0, "growth": 0})
+        ends = np.stack([np.asarray(start, dtype=np.float64), np.asarray(goal, dtype=np.float64)])
+        for what, q in zip(("start", "goal"), ends):
+            rep.ground_truth_checks["endpoints"] += 1
+            if gt_one(q):
+                raise PlanningError(f"{what} configuration is in collision according to ground truth")
+        self.queries += 1
+        s, g = (int(i) for i in self.add_vertices(ends, FREE))
+        self._current = (s, g)
+        self.connect(np.array([s, g]))
+        use_prior = self.prior is not None
+        while rep.rounds < max_rounds and _time.perf_counter() - t0 < time:
+            rep.rounds += 1
+            path = self.shortest_path(s, g, use_prior)
+            if path is None:
+                self._grow(ground_truth, ends, s, g, rep, deadline=t0 + time)
+                continue
+            eids = [self.edge_id(a, b) for a, b in zip(path[:-1], path[1:])]
+            if use_prior and self._prior_rejects(eids, s, g, rep):
+                continue
+            if self._vertices_collide(path, gt_one, rep):
+                continue
+            if self._edges_collide(eids, gt_one, rep):
+                continue
+            rep.found = True
+            rep.waypoints = self.q[path].copy()
+            rep.path_edges = len(eids)
+            break
+        if rep.found:
+            rep.reused_edges = rep.path_edges - rep.edges_certified  # lower bound; see below
+        rep.seconds = _time.perf_counter() - t0
+        return rep
+
+    def _prior_rejects(self, eids: list[int], s: int, g: int, rep: QueryReport) -> bool:
+        """Check the path's unchecked edges with the prior; mark and report whether any collides."""
+        todo = [e for e in eids if self.e_prior[e] == UNKNOWN and self.e_gt[e] == UNKNOWN]
+        if not todo:
+            return False
+        ends = self.q[[s, g]]
+        parts, owner = [], []
+        for e in todo:
+            q = edge_states(self.q[self.ea[e]], self.q[self.eb[e]], self.prior_resolution)
+            if self.trust_radius > 0:  # near the user's endpoints ground truth decides, not the prior
+                d2 = ((q[:, None, :] - ends[None]) ** 2).sum(axis=2).min(axis=1)
+                q = q[d2 >= self.trust_radius**2]
+            parts.append(q)
+            owner.append(np.full(len(q), e))
+        q = np.concatenate(parts)
+        bad_edges: set[int] = set()
+        if len(q):
+            hits = np.asarray(self.prior.check(q), dtype=bool)
+            rep.model_states += len(q)
+            bad_edges = {int(e) for e in np.concatenate(owner)[hits]}
+        for e in todo:
+            self.e_prior[e] = COLLIDES if e in bad_edges else FREE
+        rep.edges_rejected_by_prior += len(bad_edges)
+        return bool(bad_edges)
+
+    def _vertices_collide(self, path: list[int], gt_one: Any, rep: QueryReport) -> bool:
+        bad = False
+        for v in path:
+            if self.v_gt[v] == UNKNOWN:
+                rep.ground_truth_checks["vertices"] += 1
+                hit = bool(gt_one(self.q[v]))
+                self.v_gt[v] = COLLIDES if hit else FREE
+                if hit:
+                    self.hits = np.concatenate([self.hits, self.q[v][None]])
+                    self._csr = None
+                    bad = True
+        return bad
+
+    def _edges_collide(self, eids: list[int], gt_one: Any, rep: QueryReport) -> bool:
+        for e in eids:
+            if self.e_gt[e] != UNKNOWN:
+                continue
+            q = edge_states(self.q[self.ea[e]], self.q[self.eb[e]], self.resolution)
+            row, checked = first_collision(gt_one, q)
+            rep.ground_truth_checks["edges"] += checked
+            if row is None:
+                self.e_gt[e] = FREE
+                rep.edges_certified += 1
+            else:
+                self.e_gt[e] = COLLIDES
+                self.hits = np.concatenate([self.hits, q[row][None]])
+                rep.edges_rejected_by_ground_truth += 1
+                return True
+        return False
+
+    def _grow(self, ground_truth: Any, ends: NDArray[np.float64], s: int, g: int, rep: QueryReport,
+              deadline: float) -> None:
+        t0 = _time.perf_counter()
+        rep.grown += 1
+        if self.prior is None:
+            new = self.add_vertices(self.rng.uniform(self.scene.lower, self.scene.upper, (self.grow_samples, self.dof)))
+            self.connect(new)
+        else:
+            self._grow_with_prior(ground_truth, ends, rep, deadline)
+        rep.growth_seconds += _time.perf_counter() - t0
+
+    def _grow_with_prior(self, ground_truth: Any, ends: NDArray[np.float64], rep: QueryReport, deadline: float) -> None:
+        """A short RRTConnect with the corrected learned checker; its trees join the roadmap."""
+        from .plan import plan
+
+        checker = CorrectedChecker(self.prior, ground_truth, ends, self.hits, self.trust_radius, self.hit_radius)
+        budget = max(0.01, min(self.grow_time, deadline - _time.perf_counter()))
+        seed = int(self.rng.integers(1 << 30))
+        try:
+            r = plan(self.scene, checker, ends[0], ends[1], time=budget, seed=seed, simplify=False,
+                     interpolate=False, stop_on_first=True, name="roadmap-growth", planner_data=True)
+        except PlanningError:  # the corrected checker calls an endpoint colliding: cannot happen
+            return             # (ground truth answers there), kept for safety
+        rep.ground_truth_checks["growth"] += checker.ground_truth_checks
+        rep.model_states += r.counts.states + r.counts.motion_states
+        assert r.graph is not None
+        states, edges, tree_ends = r.graph
+        index = np.full(len(states), -1, dtype=np.int64)
+        s_idx, g_idx = self._current
+        if tree_ends[0] >= 0:
+            index[tree_ends[0]] = s_idx
+        if tree_ends[1] >= 0:
+            index[tree_ends[1]] = g_idx
+        if r.exact and len(r.waypoints) > 2:  # found: the path joins the roadmap as a chain
+            inner = self.add_vertices(r.waypoints[1:-1])
+            chain = [s_idx, *inner.tolist(), g_idx]
+            self.add_edges(list(zip(chain[:-1], chain[1:])), prior=FREE)
+            self.connect(inner)
+            return
+        if self.tree_neighbors <= 0:
+            return
+        # not found: the trees (model-free states and edges around the endpoints) join the roadmap
+        rest = np.flatnonzero(index < 0)
+        index[rest] = self.add_vertices(states[rest])
+        self.add_edges([(int(index[a]), int(index[b])) for a, b in edges], prior=FREE)
+        self.connect(index[rest], k=self.tree_neighbors)
+
+    # ------------------------------------------------------------------ persistence
+
+    def stats(self) -> dict[str, Any]:
+        return {
+            "vertices": self.n_vertices,
+            "edges": self.n_edges,
+            "vertices_free": int((self.v_gt == FREE).sum()),
+            "vertices_colliding": int((self.v_gt == COLLIDES).sum()),
+            "edges_certified": int((self.e_gt == FREE).sum()),
+            "edges_colliding": int((self.e_gt == COLLIDES).sum()),
+            "edges_prior_colliding": int((self.e_prior == COLLIDES).sum()),
+            "hits": len(self.hits),
+            "queries": self.queries,
+        }
