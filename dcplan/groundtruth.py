@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import os
+import time
 from collections.abc import Iterator
 
 import numpy as np
@@ -33,6 +34,7 @@ class GroundTruth:
         self.scene = scene
         self._world: World | None = None
         self.n_checked = 0
+        self.seconds = 0.0  # wall time spent inside check / collides_one
 
     @property
     def world(self) -> World:
@@ -42,14 +44,24 @@ class GroundTruth:
 
     def check(self, q: NDArray[np.float64]) -> NDArray[np.bool_]:
         """Collision labels (N,) bool for configurations (N, dof) or (dof,) radians."""
+        t0 = time.perf_counter()
         q = np.asarray(q, dtype=np.float64)
         single = q.ndim == 1
         q2 = q.reshape(-1, self.scene.dof)
         out = np.fromiter((self._check_one(row) for row in q2), dtype=bool, count=len(q2))
         self.n_checked += len(q2)
+        self.seconds += time.perf_counter() - t0
         return out[0] if single else out  # type: ignore[return-value]
 
     __call__ = check
+
+    def collides_one(self, q: NDArray[np.float64]) -> bool:
+        """Whether one configuration (dof,) radians collides (counted and timed like ``check``)."""
+        t0 = time.perf_counter()
+        hit = self._check_one(q)
+        self.n_checked += 1
+        self.seconds += time.perf_counter() - t0
+        return hit
 
     def _check_one(self, q: NDArray[np.float64]) -> bool:
         import pybullet as p

@@ -236,6 +236,17 @@ class CollisionModel(ABC):
         data = st_save(tensors, metadata={HEADER_KEY: json.dumps(header)})
         atomic_write_bytes(path, data)
 
+    def identity(self) -> str:
+        """A digest of what decides this model's answers (kind, threshold, scene, tensors): 16 hex digits."""
+        import hashlib
+
+        self._require_fitted()
+        h = hashlib.sha256(f"{self.kind}|{self.threshold!r}|{self.scene.fingerprint}".encode())
+        for k, v in sorted(self._tensors().items()):
+            h.update(k.encode())
+            h.update(np.ascontiguousarray(v).tobytes())
+        return h.hexdigest()[:16]
+
     def __repr__(self) -> str:
         hp = ", ".join(f"{k}={v!r}" for k, v in self.hyperparameters.items())
         return f"{type(self).__name__}(scene={self.scene.name!r}, threshold={self.threshold!r}, {hp})"

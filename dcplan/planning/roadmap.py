@@ -495,3 +495,113 @@ class LazyRoadmap:
             "hits": len(self.hits),
             "queries": self.queries,
         }
+
+    def settings(self) -> dict[str, Any]:
+        """The constructor settings (saved with the roadmap)."""
+        return {
+            "resolution": self.resolution,
+            "prior_resolution": self.prior_resolution,
+            "neighbors": self.neighbors,
+            "certified_discount": self.certified_discount,
+            "trust_radius": self.trust_radius,
+            "hit_radius": self.hit_radius,
+            "grow_time": self.grow_time,
+            "grow_samples": self.grow_samples,
+            "tree_neighbors": self.tree_neighbors,
+            "seed": self._seed,
+        }
+
+    def add_certified_path(self, waypoints: NDArray[np.float64]) -> None:
+        """Add a path ground truth certified at this roadmap's resolution (e.g. a fallback's)."""
+        w = np.asarray(waypoints, dtype=np.float64).reshape(-1, self.dof)
+        if len(w) < 2:
+            return
+        idx = self.add_vertices(w, FREE)
+        pairs = list(zip(idx[:-1].tolist(), idx[1:].tolist()))
+        self.add_edges(pairs, prior=FREE)
+        for i, j in pairs:
+            self.e_gt[self.edge_id(i, j)] = FREE
+        self.connect(idx)
+
+    def save(self, path: str | Path, model_id: str | None = None) -> None:
+        """Write the roadmap (safetensors + JSON header bound to the scene and the prior), atomically."""
+        from safetensors.numpy import save as st_save
+
+        header = {
+            "format": FORMAT,
+            "version": VERSION,
+            "scene": {"name": self.scene.name, "fingerprint": self.scene.fingerprint, "dof": self.dof},
+            "prior": model_id,
+            "settings": self.settings(),
+            "queries": self.queries,
+            "stats": self.stats(),
+        }
+        tensors = {
+            "q": np.ascontiguousarray(self.q), "v_gt": self.v_gt, "ea": self.ea, "eb": self.eb,
+            "e_prior": self.e_prior, "e_gt": self.e_gt, "hits": np.ascontiguousarray(self.hits),
+        }
+        atomic_write_bytes(path, st_save(tensors, metadata={"dcplan": json.dumps(header)}))
+
+    @classmethod
+    def load(cls, path: str | Path, scene: Scene, prior: Any = None, model_id: str | None = None,
+             resolution: float | None = None) -> LazyRoadmap:
+        """Read a roadmap file for ``scene`` and ``prior`` (identified by ``model_id``).
+
+        Raises PlanningError naming the file when it is unreadable, of another scene, of another
+        prior model, of another certification resolution, or inconsistent.
+        """
+        from safetensors import safe_open
+
+        path = Path(path)
+        where = f"{path}"
+        try:
+            with safe_open(str(path), framework="numpy") as fh:
+                meta = fh.metadata() or {}
+                arrays = {k: fh.get_tensor(k) for k in fh.keys()}  # noqa: SIM118
+            header = json.loads(meta["dcplan"])
+        except FileNotFoundError:
+            raise PlanningError(f"{where}: no such memory file") from None
+        except Exception as exc:  # noqa: BLE001  (safetensors and json raise their own types)
+            raise PlanningError(f"{where}: not a readable dcplan memory file ({type(exc).__name__}: {exc})") from None
+        if not isinstance(header, dict) or header.get("format") != FORMAT or header.get("version") != VERSION:
+            raise PlanningError(f"{where}: not a dcplan memory file (header format is not {FORMAT!r} v{VERSION})")
+        fp = (header.get("scene") or {}).get("fingerprint")
+        if fp != scene.fingerprint:
+            raise PlanningError(f"{where}: memory of scene {(header.get('scene') or {}).get('name')!r} "
+                                f"(fingerprint {fp}), expected scene {scene.name!r} ({scene.fingerprint})")
+        if header.get("prior") != model_id:
+            raise PlanningError(f"{where}: memory built with another learned prior ({header.get('prior')}), "
+                                f"this checker is {model_id}; use a new memory file for a new model")
+        settings = header.get("settings")
+        if not isinstance(settings, dict):
+            raise PlanningError(f"{where}: field settings: expected an object")
+        if resolution is not None and not np.isclose(float(settings.get("resolution", -1)), resolution, rtol=1e-9):
+            raise PlanningError(f"{where}: certified at {settings.get('resolution')} rad, this run verifies at "
+                                f"{resolution} rad; use a new memory file")
+        try:
+            rm = cls(scene, prior=prior, **settings)
+        except TypeError as exc:
+            raise PlanningError(f"{where}: field settings: {exc}") from None
+        need = {"q": 2, "v_gt": 1, "ea": 1, "eb": 1, "e_prior": 1, "e_gt": 1, "hits": 2}
+        for k, nd in need.items():
+            if k not in arrays or arrays[k].ndim != nd:
+                raise PlanningError(f"{where}: tensor {k!r} missing or of the wrong rank")
+        q, hits = arrays["q"].astype(np.float64), arrays["hits"].astype(np.float64)
+        n, m = len(q), len(arrays["ea"])
+        ok = (q.shape[1] == scene.dof and hits.shape[1] == scene.dof and len(arrays["v_gt"]) == n
+              and all(len(arrays[k]) == m for k in ("eb", "e_prior", "e_gt"))
+              and np.isfinite(q).all() and np.isfinite(hits).all())
+        ea, eb = arrays["ea"].astype(np.int64), arrays["eb"].astype(np.int64)
+        if ok and m:
+            ok = bool(ea.min() >= 0 and eb.min() >= 0 and ea.max() < n and eb.max() < n)
+        states = [arrays[k] for k in ("v_gt", "e_prior", "e_gt")]
+        ok = ok and all(s.size == 0 or (s.min() >= UNKNOWN and s.max() <= COLLIDES) for s in states)
+        if not ok:
+            raise PlanningError(f"{where}: inconsistent memory tensors (shapes, indices or values)")
+        rm.q, rm.hits = q, hits
+        rm.v_gt, rm.e_prior, rm.e_gt = (s.astype(np.int8) for s in states)
+        rm.ea, rm.eb = ea, eb
+        rm.elen = np.linalg.norm(q[ea] - q[eb], axis=1) if m else np.zeros(0)
+        rm._edge_index = {(int(a), int(b)): i for i, (a, b) in enumerate(zip(ea, eb))}
+        rm.queries = int(header.get("queries") or 0)
+        return rm

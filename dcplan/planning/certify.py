@@ -1,0 +1,271 @@
+"""Certified planning: a learned checker proposes, ground truth certifies, nothing else is returned.
+
+Strategies (``STRATEGIES``; :data:`DEFAULT_STRATEGY` is the measured best):
+
+- ``roadmap``: the persistent lazy roadmap with the learned prior
+  (:class:`~dcplan.planning.roadmap.LazyRoadmap`): ground truth checks only the edges of candidate
+  paths the model calls free, every verdict is kept, and later queries in the scene reuse it.
+- ``lazyprm``: the same roadmap without the learned prior (every unchecked edge presumed free,
+  grown with uniform samples): the baseline that shows the prior's own contribution.
+- ``repair``: one plan with the learned checker (ground truth answering near the start and goal,
+  so a free endpoint is never refused), then dense verification and repair of the colliding
+  stretches with ground truth.
+- ``groundtruth``: plan with ground truth, then the same verification and repair (what users do
+  without a learned checker; the baseline).
+
+Every strategy ends with a path that ground truth accepts at the verification resolution (a
+quarter of the planning resolution by default), or reports none. When a learned strategy finds
+nothing within its share of the time, it falls back to ground-truth planning (``source`` says so)
+and, for the roadmap, keeps the certified fallback path for later queries.
+"""
+
+from __future__ import annotations
+
+import time as _time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import PlanningError
+from ..scene import Scene
+from .presets import DEFAULT_PRESET, load_preset
+from .roadmap import CorrectedChecker, LazyRoadmap
+from .space import JointSpace
+from .verify import DEFAULT_VERIFY_FACTOR, verify_and_repair
+
+STRATEGIES = ("roadmap", "lazyprm", "repair", "groundtruth")
+DEFAULT_STRATEGY = "roadmap"
+#: Share of the time limit a learned strategy gets before the ground-truth fallback.
+LEARNED_SHARE = 0.5
+#: Ground truth answers within this distance (rad, joint space) of the start and goal while a
+#: learned checker plans (the model may wrongly call a free endpoint colliding). Measured on a
+#: 30-query pareto-0 stream: 1.0 rad 10.8 s, 2.0 rad 7.8-8.4 s, 3.0 rad 7.3-11.7 s in total.
+TRUST_RADIUS = 2.0
+
+
+def validate_strategy(name: str) -> str:
+    """``name`` checked against :data:`STRATEGIES` (PlanningError naming the known ones)."""
+    if name not in STRATEGIES:
+        raise PlanningError(f"certify: unknown strategy {name!r}; expected one of {', '.join(STRATEGIES)}")
+    return name
+
+
+@dataclass
+class Certified:
+    """A certified planning query.
+
+    Attributes:
+        found: a path ground truth accepts at ``resolution`` was returned.
+        waypoints: (n, dof) radians (empty when not found).
+        source: "learned" (the learned pipeline produced it), "ground truth" (the groundtruth
+            strategy), "ground-truth fallback" (a learned strategy gave up and ground truth
+            planned it), or "none".
+        ground_truth_checks: by phase: "planning" (ground truth as the planner's checker, or near
+            the endpoints), "loop" (the roadmap's candidate checks), "verification", "repair",
+            "fallback".
+        seconds: wall time of the whole query; phase_seconds: by phase as above;
+            ground_truth_seconds: wall time inside ground truth (all phases).
+        rounds: searches (roadmap) or repair rounds; detail: strategy-specific numbers.
+    """
+
+    strategy: str
+    found: bool
+    waypoints: NDArray[np.float64]
+    source: str
+    resolution: float
+    planning_resolution: float
+    seconds: float = 0.0
+    ground_truth_seconds: float = 0.0
+    rounds: int = 0
+    ground_truth_checks: dict[str, int] = field(default_factory=dict)
+    phase_seconds: dict[str, float] = field(default_factory=dict)
+    detail: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def total_ground_truth_checks(self) -> int:
+        return int(sum(self.ground_truth_checks.values()))
+
+    @property
+    def length(self) -> float:
+        w = self.waypoints
+        return float(np.linalg.norm(np.diff(w, axis=0), axis=1).sum()) if len(w) > 1 else 0.0
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "strategy": self.strategy,
+            "found": self.found,
+            "source": self.source,
+            "resolution_rad": self.resolution,
+            "planning_resolution_rad": self.planning_resolution,
+            "seconds": self.seconds,
+            "ground_truth_seconds": self.ground_truth_seconds,
+            "rounds": self.rounds,
+            "ground_truth_checks": dict(self.ground_truth_checks),
+            "ground_truth_checks_total": self.total_ground_truth_checks,
+            "phase_seconds": dict(self.phase_seconds),
+            "path_length_rad": self.length,
+            "detail": self.detail,
+        }
+
+
+class Certifier:
+    """Certified queries in one scene with one strategy; keeps the roadmap memory between queries.
+
+    Args:
+        scene: the scene.
+        ground_truth: the exact checker (its ``n_checked`` / ``seconds`` counters are read).
+        model: the learned checker (required by ``roadmap`` and ``repair``).
+        strategy: one of :data:`STRATEGIES`.
+        preset: planner preset of planning, repair and fallback (default RRTConnect).
+        verify_factor: verification resolution as a fraction of the planning resolution.
+        memory: a :class:`LazyRoadmap` to continue (``roadmap`` / ``lazyprm``); a new one otherwise.
+        fallback: plan with ground truth when the learned pipeline finds nothing in its share.
+        roadmap_options: keyword arguments of a new :class:`LazyRoadmap`.
+    """
+
+    def __init__(
+        self,
+        scene: Scene,
+        ground_truth: Any,
+        model: Any = None,
+        strategy: str = DEFAULT_STRATEGY,
+        preset: Any = DEFAULT_PRESET,
+        verify_factor: float = DEFAULT_VERIFY_FACTOR,
+        memory: LazyRoadmap | None = None,
+        fallback: bool = True,
+        roadmap_options: dict[str, Any] | None = None,
+        seed: int = 0,
+    ) -> None:
+        self.strategy = validate_strategy(strategy)
+        if strategy in ("roadmap", "repair") and model is None:
+            raise PlanningError(f"certify: strategy {strategy!r} needs a learned checker (got none)")
+        if not 0 < verify_factor <= 1:
+            raise PlanningError(f"verify_factor: expected a number in (0, 1], got {verify_factor}")
+        self.scene = scene
+        self.gt = ground_truth
+        self.model = model
+        self.preset = load_preset(preset)
+        self.planning_resolution = JointSpace(scene, self.preset.segment_fraction).resolution
+        self.resolution = self.planning_resolution * verify_factor
+        self.fallback = bool(fallback)
+        self.memory: LazyRoadmap | None = None
+        if strategy in ("roadmap", "lazyprm"):
+            if memory is not None:
+                if not np.isclose(memory.resolution, self.resolution, rtol=1e-9):
+                    raise PlanningError(f"memory: certified at {memory.resolution} rad, this run verifies at "
+                                        f"{self.resolution} rad")
+                memory.prior = model if strategy == "roadmap" else None
+                self.memory = memory
+            else:
+                opts = {"trust_radius": TRUST_RADIUS, "grow_time": 0.25, "seed": seed, **(roadmap_options or {})}
+                self.memory = LazyRoadmap(scene, self.resolution, prior=model if strategy == "roadmap" else None, **opts)
+
+    # ------------------------------------------------------------------ one query
+
+    def query(self, start: Any, goal: Any, time: float = 10.0, seed: int = 0) -> Certified:
+        """Certified path start -> goal within about ``time`` seconds (see the module docstring)."""
+        if not (isinstance(time, (int, float)) and np.isfinite(time) and time > 0):
+            raise PlanningError(f"time: expected a positive finite number of seconds, got {time}")
+        from .plan import as_configuration
+
+        s = as_configuration(self.scene, start, "start")
+        g = as_configuration(self.scene, goal, "goal")
+        t0 = _time.perf_counter()
+        n0, gs0 = self.gt.n_checked, self.gt.seconds
+        out = Certified(self.strategy, False, np.zeros((0, self.scene.dof)), "none", self.resolution,
+                        self.planning_resolution,
+                        ground_truth_checks={k: 0 for k in ("planning", "loop", "verification", "repair", "fallback")},
+                        phase_seconds={})
+        if self.strategy in ("roadmap", "lazyprm"):
+            self._roadmap_query(s, g, time, out)
+        else:
+            self._plan_query(s, g, time, seed, out)
+        if not out.found and self.fallback and self.strategy != "groundtruth":
+            left = max(time - (_time.perf_counter() - t0), 0.25 * time)
+            self._fallback(s, g, left, seed, out)
+        out.seconds = _time.perf_counter() - t0
+        out.ground_truth_seconds = self.gt.seconds - gs0
+        counted = out.total_ground_truth_checks
+        if self.gt.n_checked - n0 != counted:  # every ground-truth check belongs to a phase
+            out.detail["uncounted_ground_truth_checks"] = self.gt.n_checked - n0 - counted
+        return out
+
+    def _count(self, out: Certified, phase: str, n_before: int, t_before: float) -> None:
+        out.ground_truth_checks[phase] = out.ground_truth_checks.get(phase, 0) + self.gt.n_checked - n_before
+        out.phase_seconds[phase] = out.phase_seconds.get(phase, 0.0) + _time.perf_counter() - t_before
+
+    def _roadmap_query(self, s: NDArray[np.float64], g: NDArray[np.float64], time: float, out: Certified) -> None:
+        assert self.memory is not None
+        n, t = self.gt.n_checked, _time.perf_counter()
+        budget = time * (LEARNED_SHARE if self.fallback else 1.0)
+        rep = self.memory.query(self.gt, s, g, time=budget)
+        self._count(out, "loop", n, t)
+        # the roadmap's own split: growth (ground truth near the endpoints) is planning
+        grow = rep.ground_truth_checks.get("growth", 0)
+        out.ground_truth_checks["loop"] -= grow
+        out.ground_truth_checks["planning"] += grow
+        out.rounds = rep.rounds
+        out.detail["roadmap"] = rep.as_dict()
+        out.detail["memory"] = self.memory.stats()
+        if rep.found:
+            out.found, out.waypoints, out.source = True, rep.waypoints, "learned"
+
+    def _plan_query(self, s: NDArray[np.float64], g: NDArray[np.float64], time: float, seed: int, out: Certified) -> None:
+        from .plan import plan
+
+        exact = self.strategy == "groundtruth"
+        if exact:
+            checker: Any = self.gt
+        else:
+            checker = CorrectedChecker(self.model, self.gt, np.stack([s, g]), np.zeros((0, self.scene.dof)),
+                                       TRUST_RADIUS, 0.0)
+        n, t = self.gt.n_checked, _time.perf_counter()
+        budget = time if exact or not self.fallback else time * LEARNED_SHARE
+        r = plan(self.scene, checker, s, g, preset=self.preset, time=budget, seed=seed, stop_on_first=True,
+                 name="groundtruth" if exact else "learned")
+        self._count(out, "planning", n, t)
+        out.detail["plan"] = {"planning_seconds": r.planning_seconds, "simplify_seconds": r.simplify_seconds,
+                              "counts": r.counts.as_dict(), "exact": r.exact}
+        if not r.exact:
+            return
+        self._verify_repair(r.waypoints, time, seed, out, "ground truth" if exact else "learned")
+
+    def _verify_repair(self, w: NDArray[np.float64], time: float, seed: int, out: Certified, source: str) -> None:
+        n, t = self.gt.n_checked, _time.perf_counter()
+        chk = verify_and_repair(self.scene, w, self.gt, self.resolution, do_repair=True,
+                                time=max(0.5, time / 4), seed=seed)
+        verified = chk.verification.states_checked
+        out.ground_truth_checks["verification"] += verified
+        out.ground_truth_checks["repair"] += self.gt.n_checked - n - verified
+        out.phase_seconds["verification"] = out.phase_seconds.get("verification", 0.0) + chk.verification.seconds
+        out.phase_seconds["repair"] = out.phase_seconds.get("repair", 0.0) + (_time.perf_counter() - t - chk.verification.seconds)
+        out.detail.setdefault("verification", []).append(chk.as_dict(self.planning_resolution))
+        if chk.repair is not None:
+            out.rounds += chk.repair.rounds
+        if chk.valid:
+            out.found, out.waypoints, out.source = True, chk.waypoints, source
+
+    def _fallback(self, s: NDArray[np.float64], g: NDArray[np.float64], time: float, seed: int, out: Certified) -> None:
+        from .plan import plan
+
+        n, t = self.gt.n_checked, _time.perf_counter()
+        r = plan(self.scene, self.gt, s, g, preset=self.preset, time=time, seed=seed + 7, stop_on_first=True,
+                 name="groundtruth")
+        self._count(out, "fallback", n, t)
+        if not r.exact:
+            return
+        before = dict(out.ground_truth_checks)
+        self._verify_repair(r.waypoints, time, seed, out, "ground-truth fallback")
+        for k in ("verification", "repair"):  # the fallback's verification is the fallback's
+            out.ground_truth_checks["fallback"] += out.ground_truth_checks[k] - before[k]
+            out.ground_truth_checks[k] = before[k]
+        if out.found and self.memory is not None:
+            self.memory.add_certified_path(out.waypoints)
+
+
+def learned_share(results: list[Certified]) -> float:
+    """Fraction of found paths that came from the learned pipeline (not a ground-truth fallback)."""
+    found = [r for r in results if r.found]
+    return float(np.mean([r.source == "learned" for r in found])) if found else 0.0
