@@ -361,7 +361,15 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
     scene = load_scene(args.scene)
     preset = load_preset(args.preset)
+    if args.memory is not None and args.certify is None:
+        raise DcplanError("--memory applies to --certify roadmap|lazyprm")
+    if args.certify is not None:
+        from .planning.certify import validate_strategy
+
+        validate_strategy(args.certify)  # before any model is loaded or trained
     checker, label = load_checker(args.checker, scene, args.threshold)
+    if args.certify is not None:
+        return _plan_certified(args, scene, preset, checker, label)
     exact = isinstance(checker, GroundTruth)
     gt = checker if exact else GroundTruth(scene)
     verify = args.verify or args.repair
@@ -417,6 +425,95 @@ def cmd_plan(args: argparse.Namespace) -> int:
     return 0 if result.exact and verified is not False else 1
 
 
+def _plan_certified(args: argparse.Namespace, scene: object, preset: object, checker: object, label: str) -> int:
+    """``dcplan plan --certify STRATEGY``: a path ground truth accepts, or exit status 1."""
+    from .files import atomic_write_text
+    from .groundtruth import GroundTruth
+    from .planning import random_free_configuration
+    from .planning.certify import Certifier
+    from .planning.roadmap import LazyRoadmap
+
+    strategy = args.certify
+    exact = isinstance(checker, GroundTruth)
+    if args.memory is not None and strategy not in ("roadmap", "lazyprm"):
+        raise DcplanError(f"--memory: strategy {strategy!r} keeps no memory (use roadmap or lazyprm)")
+    if args.verify_resolution is not None:
+        raise DcplanError("--verify-resolution: --certify verifies at a quarter of the planning resolution")
+    if args.harvest is not None:
+        raise DcplanError("--harvest does not combine with --certify (plan without --certify to harvest)")
+    model = None if exact else checker
+    if strategy in ("roadmap", "repair") and model is None:
+        raise DcplanError(f"--certify {strategy}: --checker must be a learned model, not groundtruth")
+    gt = checker if exact else GroundTruth(scene)  # type: ignore[arg-type]
+    memory = None
+    model_id = model.identity() if model is not None and strategy == "roadmap" else None  # type: ignore[attr-defined]
+    if args.memory is not None and args.memory.exists():
+        from .planning.verify import DEFAULT_VERIFY_FACTOR
+        from .planning.space import JointSpace
+
+        res = JointSpace(scene, preset.segment_fraction).resolution * DEFAULT_VERIFY_FACTOR  # type: ignore[arg-type, attr-defined]
+        memory = LazyRoadmap.load(args.memory, scene, prior=model if strategy == "roadmap" else None,  # type: ignore[arg-type]
+                                  model_id=model_id, resolution=res)
+        print(f"memory {args.memory}: {memory.n_vertices} vertices, {memory.n_edges} edges "
+              f"({int((memory.e_gt == 1).sum())} certified) from {memory.queries} earlier queries")
+    cert = Certifier(scene, gt, model, strategy=strategy, preset=preset, memory=memory, seed=args.seed)  # type: ignore[arg-type]
+    rng = np.random.default_rng(args.seed)
+    ends = []
+    for what in ("start", "goal"):
+        q = _parse_configuration(getattr(args, what), what, scene)
+        if q is None:  # free under ground truth (the learned checker's opinion does not matter)
+            q = random_free_configuration(scene, rng, gt)  # type: ignore[arg-type]
+        ends.append(q)
+    r = cert.query(ends[0], ends[1], time=args.time, seed=args.seed)
+    checks = ", ".join(f"{k} {v}" for k, v in r.ground_truth_checks.items() if v)
+    state = (f"certified collision-free by ground truth at {r.resolution:.4f} rad" if r.found
+             else "NO certified path")
+    print(f"certify {strategy} with {label} in {scene.name}: {state} in {r.seconds:.3f} s "  # type: ignore[attr-defined]
+          f"({r.source}); {len(r.waypoints)} waypoints, length {r.length:.3f} rad")
+    print(f"  ground-truth checks: {r.total_ground_truth_checks} ({checks or 'none'}), "
+          f"{r.ground_truth_seconds:.3f} s inside ground truth")
+    data = {
+        "format": "dcplan-path", "version": 1, "scene": scene.name, "fingerprint": scene.fingerprint,  # type: ignore[attr-defined]
+        "checker": label, "preset": preset.as_dict(), "seed": args.seed,  # type: ignore[attr-defined]
+        "time_limit_seconds": args.time, "start": ends[0].tolist(), "goal": ends[1].tolist(),
+        "found": r.found, "exact": r.found, "status": "certified" if r.found else "not certified",
+        "path_length_rad": r.length, "resolution_rad": r.planning_resolution,
+        "waypoints": r.waypoints.tolist(),
+        "verification": {"checker": "groundtruth", "valid": r.found, "resolution_rad": r.resolution},
+        "certified": r.as_dict(),
+    }
+    atomic_write_text(args.output, json.dumps(data, indent=1) + "\n")
+    print(f"wrote {args.output}")
+    if args.memory is not None and cert.memory is not None:
+        cert.memory.save(args.memory, model_id)
+        print(f"wrote {args.memory} ({cert.memory.n_vertices} vertices, {cert.memory.n_edges} edges)")
+    if args.html and r.found:
+        from .viz import write_html
+
+        write_html(scene, r.waypoints, args.html)  # type: ignore[arg-type]
+        print(f"wrote {args.html}")
+    if args.view and r.found:
+        from .viz import serve
+
+        serve(scene, r.waypoints)  # type: ignore[arg-type]
+    return 0 if r.found else 1
+
+
+def _certify_arg(text: str) -> str:
+    from .planning.certify import STRATEGIES
+
+    if text not in STRATEGIES:
+        raise argparse.ArgumentTypeError(f"unknown strategy {text!r}; expected one of {', '.join(STRATEGIES)}")
+    return text
+
+
+def _strategies_arg(text: str) -> list[str]:
+    names = [t.strip() for t in text.split(",") if t.strip()]
+    if not names:
+        raise argparse.ArgumentTypeError("expected comma-separated strategy names")
+    return [_certify_arg(n) for n in names]
+
+
 def _register_plan(sub: argparse._SubParsersAction) -> None:
     pl = sub.add_parser("plan", help="plan a motion in OMPL with ground truth or a learned checker")
     pl.add_argument("--scene", required=True, help="short name or YAML file")
@@ -446,6 +543,15 @@ def _register_plan(sub: argparse._SubParsersAction) -> None:
                     help="verification spacing, radians (default: a quarter of the planning resolution)")
     pl.add_argument("--repair", action="store_true",
                     help="replan segments that collide under ground truth (implies --verify)")
+    pl.add_argument("--certify", nargs="?", const="roadmap", default=None, type=_certify_arg,
+                    metavar="STRATEGY",
+                    help="return only a path ground truth certifies at a quarter of the planning resolution: "
+                         "roadmap (default: persistent lazy roadmap with the learned prior), lazyprm (the same "
+                         "without the prior), repair (plan with the model, repair with ground truth), "
+                         "groundtruth (plan with ground truth)")
+    pl.add_argument("--memory", type=Path, default=None, metavar="FILE",
+                    help="with --certify roadmap|lazyprm: the scene's persistent roadmap (read if it exists, "
+                         "then written back), bound to the scene, the model and the resolution")
     pl.add_argument("--harvest", type=Path, default=None, metavar="FILE",
                     help="save every state the planner checked, labelled by ground truth (appends)")
     pl.add_argument("--workers", type=_positive_int, default=None, help="labelling processes for --harvest")
@@ -611,18 +717,32 @@ def cmd_bench_plan(args: argparse.Namespace) -> int:
 
     scene = load_scene(args.scene)
     problems = load_problems(args.problems, scene)
+    strategies = args.certify or []
+    if args.persistent and not strategies:
+        raise DcplanError("--persistent applies to --certify roadmap|lazyprm")
     entries = []
     for spec in [c.strip() for c in args.checkers.split(",") if c.strip()]:
         checker, _ = load_checker(spec, scene)
-        if spec.lower() in ("groundtruth", "ground-truth", "gt"):
+        exact = spec.lower() in ("groundtruth", "ground-truth", "gt")
+        name = "groundtruth" if exact else f"{checker.kind}-{Path(spec).stem}"  # type: ignore[attr-defined]
+        if strategies:  # certified queries: each strategy that fits this checker
+            fits = [s for s in strategies if (s in ("groundtruth", "lazyprm")) == exact]
+            entries.extend(CheckerEntry(f"{name}+{s}", checker, None, s) for s in fits)
+            continue
+        if exact:
             entries.append(CheckerEntry("groundtruth", checker))
             continue
-        name = f"{checker.kind}-{Path(spec).stem}"  # type: ignore[attr-defined]
         for t in args.thresholds or [None]:
             entries.append(CheckerEntry(name if t is None else f"{name}@{t:g}", checker, t))
+    if not entries:
+        raise DcplanError(f"--certify {','.join(strategies)}: no strategy fits --checkers {args.checkers} "
+                          "(groundtruth and lazyprm take 'groundtruth'; roadmap and repair take a model)")
+    if args.time <= 0 or not np.isfinite(args.time):
+        raise DcplanError(f"--time: expected a positive finite number of seconds, got {args.time}")
     presets = [p.strip() for p in args.presets.split(",") if p.strip()]
     rows = run_plan_benchmark(scene, problems, entries, presets, runs=args.runs, time=args.time, out_dir=args.output,
-                              seed=args.seed, repair=not args.no_repair, repair_time=args.repair_time)
+                              seed=args.seed, repair=not args.no_repair, repair_time=args.repair_time,
+                              persistent=args.persistent)
     print((Path(args.output) / "summary.md").read_text())
     print(f"{len(rows)} runs; wrote {args.output}/ (runs.csv, paths.jsonl, summary.md/json, ompl/*.log, *.png)")
     return 0
@@ -649,6 +769,11 @@ def _register_bench(sub: argparse._SubParsersAction) -> None:
     bp.add_argument("--no-repair", action="store_true", help="verify only; do not repair invalid paths")
     bp.add_argument("--thresholds", type=_float_list, default=None,
                     help="decision thresholds to sweep for learned checkers (the safety knob), e.g. -0.5,0,0.5")
+    bp.add_argument("--certify", type=_strategies_arg, default=None, metavar="S,S,...",
+                    help="certified queries with these strategies instead of plan + verify + repair: "
+                         "groundtruth and lazyprm run for the groundtruth checker, roadmap and repair for models")
+    bp.add_argument("--persistent", action="store_true",
+                    help="with --certify: a roadmap keeps its memory across the problems (default: empty each run)")
     bp.add_argument("--seed", type=int, default=0, help="base seed of the runs")
     bp.add_argument("-o", "--output", type=Path, required=True, help="output folder")
     bp.set_defaults(func=cmd_bench_plan)

@@ -38,10 +38,10 @@ from .problems import ProblemSet
 from .scene import Scene
 
 FIELDS = [
-    "checker", "preset", "problem", "run", "seed", "threshold", "status", "found", "gt_valid",
-    "repaired", "success", "plan_s", "verify_s", "repair_s", "total_s", "length_rad",
+    "checker", "strategy", "preset", "problem", "run", "seed", "threshold", "status", "found", "gt_valid",
+    "repaired", "success", "source", "plan_s", "verify_s", "repair_s", "total_s", "gt_s", "length_rad",
     "states", "motions", "motion_states", "gt_checks_verify", "gt_checks_repair", "gt_checks_plan",
-    "waypoints",
+    "gt_checks_loop", "gt_checks_fallback", "rounds", "waypoints",
 ]
 STATUSES = ["exact solution", "approximate solution", "timeout", "start or goal invalid", "crash"]
 
@@ -53,6 +53,7 @@ class CheckerEntry:
     name: str
     checker: Any
     threshold: float | None = None
+    strategy: str | None = None  # a certify strategy (dcplan.planning.certify), or plan + verify + repair
 
     def activate(self) -> None:
         if self.threshold is not None:
@@ -76,8 +77,14 @@ def run_plan_benchmark(
     repair_time: float = 5.0,
     verify_factor: float | None = None,
     progress: bool = True,
+    persistent: bool = False,
 ) -> list[dict[str, Any]]:
-    """Run the benchmark and (with ``out_dir``) write every output; return the run rows."""
+    """Run the benchmark and (with ``out_dir``) write every output; return the run rows.
+
+    Entries with a ``strategy`` run certified queries (:class:`~dcplan.planning.certify.Certifier`);
+    with ``persistent`` a roadmap strategy keeps its memory across the problems (in order),
+    otherwise every run starts from an empty roadmap (single-query numbers).
+    """
     from .planning import DEFAULT_VERIFY_FACTOR, JointSpace, load_preset, plan, set_ompl_log_level, verify_and_repair
 
     set_ompl_log_level("error")
@@ -99,11 +106,18 @@ def run_plan_benchmark(
         exact_checker = entry.checker is gt or isinstance(entry.checker, GroundTruth)
         for preset in preset_objs:
             resolution = JointSpace(scene, preset.segment_fraction).resolution * factor
+            certifier = None
             for k in range(len(problems)):
                 for run in range(runs):
                     run_seed = seed + 1000 * k + run
-                    row = _one_run(scene, entry, exact_checker, preset, problems.starts[k], problems.goals[k],
-                                   time, run_seed, gt, resolution, repair, repair_time, plan, verify_and_repair)
+                    if entry.strategy is not None:
+                        if certifier is None or not persistent:
+                            certifier = _certifier(scene, entry, gt, preset, factor, run_seed)
+                        row = _certified_run(certifier, entry, preset, problems.starts[k], problems.goals[k],
+                                             time, run_seed)
+                    else:
+                        row = _one_run(scene, entry, exact_checker, preset, problems.starts[k], problems.goals[k],
+                                       time, run_seed, gt, resolution, repair, repair_time, plan, verify_and_repair)
                     row.update(problem=k, run=run)
                     paths.append({"checker": entry.name, "preset": preset.name, "problem": k, "run": run,
                                   "verified": bool(row["success"]), "resolution_rad": resolution,
@@ -118,22 +132,65 @@ def run_plan_benchmark(
     elapsed = _time.perf_counter() - t_start
     gt.close()
     if out_dir is not None:
-        write_outputs(Path(out_dir), scene, problems, checkers, preset_objs, rows, paths, runs, time, seed, elapsed, started)
+        write_outputs(Path(out_dir), scene, problems, checkers, preset_objs, rows, paths, runs, time, seed, elapsed, started,
+                      persistent)
     return rows
+
+
+def _empty_row(entry: CheckerEntry, preset: Any, seed: int) -> dict[str, Any]:
+    return {
+        "checker": entry.name, "strategy": entry.strategy or "", "preset": preset.name, "seed": seed,
+        "threshold": "" if entry.threshold is None else entry.threshold,
+        "found": False, "gt_valid": False, "repaired": False, "success": False, "source": "",
+        "plan_s": 0.0, "verify_s": 0.0, "repair_s": 0.0, "gt_s": 0.0, "length_rad": math.nan,
+        "states": 0, "motions": 0, "motion_states": 0,
+        "gt_checks_verify": 0, "gt_checks_repair": 0, "gt_checks_plan": 0, "gt_checks_loop": 0,
+        "gt_checks_fallback": 0, "rounds": 0, "waypoints": 0, "_final": [],
+    }
+
+
+def _certifier(scene: Scene, entry: CheckerEntry, gt: GroundTruth, preset: Any, factor: float, seed: int) -> Any:
+    from .planning.certify import Certifier
+
+    model = None if isinstance(entry.checker, GroundTruth) else entry.checker
+    return Certifier(scene, gt, model, strategy=entry.strategy or "", preset=preset, verify_factor=factor, seed=seed)
+
+
+def _certified_run(certifier: Any, entry: CheckerEntry, preset: Any, start: Any, goal: Any, time: float,
+                   seed: int) -> dict[str, Any]:
+    """One certified query as a benchmark row (the columns of :data:`FIELDS`)."""
+    row = _empty_row(entry, preset, seed)
+    try:
+        r = certifier.query(start, goal, time=time, seed=seed)
+    except PlanningError:  # ground truth calls the start or goal colliding: a bad problem file
+        row["status"] = "start or goal invalid"
+        return row
+    g = r.ground_truth_checks
+    ps = r.phase_seconds
+    row.update(
+        status="exact solution" if r.found else "timeout", found=r.found,
+        gt_valid=r.found and not g.get("repair", 0) and r.source != "ground-truth fallback",
+        success=r.found, source=r.source, repaired=bool(g.get("repair", 0)) and r.found,
+        plan_s=ps.get("planning", 0.0) + ps.get("loop", 0.0) + ps.get("fallback", 0.0),
+        verify_s=ps.get("verification", 0.0), repair_s=ps.get("repair", 0.0), gt_s=r.ground_truth_seconds,
+        gt_checks_plan=g.get("planning", 0), gt_checks_verify=g.get("verification", 0),
+        gt_checks_repair=g.get("repair", 0), gt_checks_loop=g.get("loop", 0), gt_checks_fallback=g.get("fallback", 0),
+        rounds=r.rounds,
+    )
+    if r.found:
+        row["length_rad"] = r.length
+        row["waypoints"] = len(r.waypoints)
+        row["_final"] = r.waypoints.tolist()
+    row["total_s"] = r.seconds
+    return row
 
 
 def _one_run(scene, entry, exact_checker, preset, start, goal, time, seed, gt, resolution, do_repair, repair_time,
              plan, verify_and_repair) -> dict[str, Any]:  # type: ignore[no-untyped-def]
-    row: dict[str, Any] = {
-        "checker": entry.name, "preset": preset.name, "seed": seed,
-        "threshold": "" if entry.threshold is None else entry.threshold,
-        "found": False, "gt_valid": False, "repaired": False, "success": False,
-        "plan_s": 0.0, "verify_s": 0.0, "repair_s": 0.0, "length_rad": math.nan,
-        "states": 0, "motions": 0, "motion_states": 0,
-        "gt_checks_verify": 0, "gt_checks_repair": 0, "gt_checks_plan": 0, "waypoints": 0, "_final": [],
-    }
+    row = _empty_row(entry, preset, seed)
     counter = entry.checker if exact_checker else gt  # ground-truth checks spent while planning
     gt_before = counter.n_checked
+    gt_seconds = counter.seconds
     w = None
     try:
         t0 = _time.perf_counter()
@@ -167,10 +224,17 @@ def _one_run(scene, entry, exact_checker, preset, start, goal, time, seed, gt, r
             row["waypoints"] = len(w)
             row["_final"] = np.asarray(w).tolist()
     row["total_s"] = row["plan_s"] + row["verify_s"] + row["repair_s"]
+    row["gt_s"] = counter.seconds - gt_seconds
     return row
 
 
 # --------------------------------------------------------------------------- outputs
+
+
+def gt_checks_total(row: dict[str, Any]) -> int:
+    """Every ground-truth check a run spent (planning, loop, verification, repair, fallback)."""
+    return int(sum(row.get(k, 0) or 0 for k in ("gt_checks_plan", "gt_checks_loop", "gt_checks_verify",
+                                                  "gt_checks_repair", "gt_checks_fallback")))
 
 
 def summarize(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
@@ -194,7 +258,10 @@ def summarize(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
             "median_verify_s": _median([r["verify_s"] for r in found]),
             "median_repair_s": _median([r["repair_s"] for r in found if r["repair_s"] > 0]),
             "median_total_s": _median([r["total_s"] for r in rs]),
-            "median_gt_checks": _median([r["gt_checks_plan"] + r["gt_checks_verify"] + r["gt_checks_repair"] for r in rs]),
+            "median_gt_checks": _median([gt_checks_total(r) for r in rs]),
+            "median_gt_s": _median([r["gt_s"] for r in rs]),
+            "learned_share": float(np.mean([r["source"] == "learned" for r in rs if r["success"]]))
+            if any(r["success"] for r in rs) and rs[0]["strategy"] else math.nan,
             "median_length_rad": _median([r["length_rad"] for r in found]),
         })
     return out
@@ -245,7 +312,7 @@ def ompl_log(scene: Scene, checker: str, rows: list[dict[str, Any]], presets: li
             vals = []
             for _, typ, key in props:
                 if key == "gt_checks_total":
-                    v: Any = r["gt_checks_plan"] + r["gt_checks_verify"] + r["gt_checks_repair"]
+                    v: Any = gt_checks_total(r)
                 elif key == "status":
                     v = STATUSES.index(r["status"])
                 else:
@@ -301,7 +368,7 @@ def _plots(out: Path, summary: list[dict[str, Any]], rows: list[dict[str, Any]])
 
 def write_outputs(out: Path, scene: Scene, problems: ProblemSet, checkers: list[CheckerEntry], presets: list[Any],
                   rows: list[dict[str, Any]], paths: list[dict[str, Any]], runs: int, time_limit: float, seed: int,
-                  elapsed: float, started: datetime) -> None:
+                  elapsed: float, started: datetime, persistent: bool = False) -> None:
     out.mkdir(parents=True, exist_ok=True)
     buf = io.StringIO()
     wr = csv.DictWriter(buf, fieldnames=FIELDS, extrasaction="ignore")
@@ -327,19 +394,23 @@ def write_outputs(out: Path, scene: Scene, problems: ProblemSet, checkers: list[
         f"truth and, where invalid, repaired; a run that found nothing (or whose checker called the start or goal in "
         f"collision) falls back to repairing the straight line, i.e. planning it with ground truth. Wall time "
         f"{elapsed:.0f} s. Times are medians over all runs (plan + verify + repair, fallback included); the "
-        "invalid-path rate is over found paths, before repair.",
+        "invalid-path rate is over found paths, before repair. Checkers named `name+STRATEGY` ran certified queries "
+        "(dcplan.planning.certify; 'plan s' then includes the roadmap loop and any fallback, 'success' means a path "
+        "ground truth accepts at the verification resolution, 'learned %' the share of successes from the learned "
+        f"pipeline, not a ground-truth fallback; roadmap memory {'kept across problems' if persistent else 'empty at each run'}).",
         "",
         "| checker | preset | runs | found % | invalid-path % (no repair) | success % no repair | success % after repair/fallback "
-        "| plan s | verify s | repair s | total s | GT checks |",
-        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "| learned % | plan s | verify s | repair s | total s | GT checks | GT s |",
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     def f(v: float, pct: bool = False) -> str:
         return "-" if not math.isfinite(v) else (f"{100 * v:.0f}" if pct else f"{v:.3f}")
     for s in summary:
         lines.append(
             f"| {s['checker']} | {s['preset']} | {s['runs']} | {f(s['found_rate'], True)} | {f(s['invalid_path_rate'], True)} "
-            f"| {f(s['success_rate_no_repair'], True)} | {f(s['success_rate'], True)} | {f(s['median_plan_s'])} "
-            f"| {f(s['median_verify_s'])} | {f(s['median_repair_s'])} | {f(s['median_total_s'])} | {s['median_gt_checks']:.0f} |"
+            f"| {f(s['success_rate_no_repair'], True)} | {f(s['success_rate'], True)} | {f(s['learned_share'], True)} "
+            f"| {f(s['median_plan_s'])} | {f(s['median_verify_s'])} | {f(s['median_repair_s'])} | {f(s['median_total_s'])} "
+            f"| {s['median_gt_checks']:.0f} | {f(s['median_gt_s'])} |"
         )
     lines += ["", "![success](success.png)", "", "![times](times.png)", ""]
     atomic_write_text(out / "summary.md", "\n".join(lines))

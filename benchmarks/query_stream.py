@@ -1,0 +1,247 @@
+"""A stream of certified queries per scene: one persistent learned roadmap vs ground-truth planning.
+
+For each scene, ``--queries`` start/goal pairs (free under ground truth, straight line colliding,
+drawn with ``--seed``) are answered in order by three certified strategies
+(``dcplan.planning.certify``), each returning only paths ground truth accepts at a quarter of the
+planning resolution:
+
+- ``groundtruth``: RRTConnect with ground truth per query, then verification and repair;
+- ``roadmap``: one persistent lazy roadmap with the learned prior (DeepCollide, paper setting,
+  ``--train`` uniform samples) for the whole stream;
+- ``lazyprm``: the same persistent roadmap without the prior (every unchecked edge presumed
+  free), the baseline that isolates the prior's contribution.
+
+Labelling and training the model are paid once per scene and reported beside the stream, not in
+its total; building and growing the roadmap are in the total. Every returned path is re-checked by
+an independent ground-truth object at the verification resolution (and, for information, at half
+of it). Writes ``summary.md``, ``summary.json``, ``queries.csv`` and ``stream.png`` to ``--out``.
+
+    python benchmarks/query_stream.py [--scenes paper/pareto-0,paper/pareto-1,paper/pareto-2]
+        [--queries 50] [--time 10] [--lazyprm-time 5] [--train 30000] [--seed 0] [--quick]
+        [--out results/query_stream]
+
+Targets (issue 11): total certified time of the roadmap over the stream <= 1/3 of ground truth's;
+ground-truth checks per query over the last 10 queries <= 1/5 of ground truth's; the learned prior
+spends <= 1/2 the ground-truth edge checks of the prior-free roadmap.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+import json
+import math
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+
+from dcplan.cache import cached_model
+from dcplan.files import atomic_write_text
+from dcplan.groundtruth import GroundTruth
+from dcplan.planning import random_query, set_ompl_log_level, verify_path
+from dcplan.planning.certify import Certifier
+from dcplan.scene import load_scene
+
+METHODS = ("groundtruth", "roadmap", "lazyprm")
+QUICK = {"scenes": "demo", "queries": 6, "time": 4.0, "lazyprm_time": 2.0, "train": 4000}
+QUICK_MODEL = {"L": 6, "width": 64, "epochs": 15, "patience": 0, "threads": 1}
+
+
+def run_scene(name: str, args: argparse.Namespace, model_settings: dict) -> tuple[list[dict], dict]:
+    scene = load_scene(name)
+    gt = GroundTruth(scene)
+    t0 = time.perf_counter()
+    model, trained = cached_model(scene, "deepcollide", args.train, args.seed, model_settings, progress=False)
+    prep = {"model_seconds": time.perf_counter() - t0, "trained_now": trained,
+            "train_seconds": model.training_summary_.get("train_seconds"), "train_samples": args.train,
+            "settings": model_settings or "paper (defaults)"}
+    rng = np.random.default_rng(args.seed + 11)
+    queries = [random_query(scene, rng, gt) for _ in range(args.queries)]
+    fresh = GroundTruth(scene)  # the independent re-check
+    rows: list[dict] = []
+    for method in METHODS:
+        cert = Certifier(scene, gt, model if method == "roadmap" else None, strategy=method, seed=args.seed)
+        limit = args.lazyprm_time if method == "lazyprm" else args.time
+        for k, (s, g) in enumerate(queries):
+            r = cert.query(s, g, time=limit, seed=args.seed + k)
+            recheck = verify_path(r.waypoints, fresh, r.resolution).valid if r.found else None
+            half = verify_path(r.waypoints, fresh, r.resolution / 2).valid if r.found else None
+            gtc = r.ground_truth_checks
+            rows.append({
+                "scene": name, "method": method, "query": k, "found": r.found, "source": r.source,
+                "seconds": r.seconds, "gt_seconds": r.ground_truth_seconds, "gt_checks": r.total_ground_truth_checks,
+                **{f"gt_{p}": gtc.get(p, 0) for p in ("planning", "loop", "verification", "repair", "fallback")},
+                "length_rad": r.length if r.found else math.nan, "recheck_valid": recheck,
+                "recheck_half_valid": half, "rounds": r.rounds,
+                "edges_rejected_by_prior": r.detail.get("roadmap", {}).get("edges_rejected_by_prior", 0),
+                "edges_rejected_by_gt": r.detail.get("roadmap", {}).get("edges_rejected_by_ground_truth", 0),
+            })
+        if cert.memory is not None:
+            prep[f"{method}_memory"] = cert.memory.stats()
+        print(f"  {name} {method}: {sum(x['found'] for x in rows if x['method'] == method)}/{len(queries)} certified, "
+              f"{sum(x['seconds'] for x in rows if x['method'] == method):.1f} s", flush=True)
+    gt.close()
+    fresh.close()
+    return rows, prep
+
+
+def aggregate(rows: list[dict]) -> dict:
+    out: dict = {}
+    for m in METHODS:
+        rs = [r for r in rows if r["method"] == m]
+        if not rs:
+            continue
+        found = [r for r in rs if r["found"]]
+        last = rs[-10:]
+        out[m] = {
+            "queries": len(rs), "certified": len(found),
+            "learned_share": float(np.mean([r["source"] == "learned" for r in found])) if found else math.nan,
+            "total_seconds": float(sum(r["seconds"] for r in rs)),
+            "median_seconds": float(np.median([r["seconds"] for r in rs])),
+            "gt_checks_per_query": float(np.mean([r["gt_checks"] for r in rs])),
+            "gt_checks_per_query_last10": float(np.mean([r["gt_checks"] for r in last])),
+            "gt_loop_checks_per_query": float(np.mean([r["gt_loop"] for r in rs])),
+            "gt_seconds": float(sum(r["gt_seconds"] for r in rs)),
+            "median_length_rad": float(np.median([r["length_rad"] for r in found])) if found else math.nan,
+            "recheck_failures": int(sum(r["recheck_valid"] is False for r in rs)),
+            "half_resolution_recheck_failures": int(sum(r["recheck_half_valid"] is False for r in rs)),
+        }
+    return out
+
+
+def _plot(path: Path, rows: list[dict], scenes: list[str]) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, len(scenes), figsize=(4.2 * len(scenes), 6.4), squeeze=False)
+    for j, name in enumerate(scenes):
+        for m in METHODS:
+            rs = [r for r in rows if r["scene"] == name and r["method"] == m]
+            if not rs:
+                continue
+            axes[0, j].plot(np.cumsum([r["seconds"] for r in rs]), label=m)
+            axes[1, j].plot([r["gt_checks"] for r in rs], label=m, marker=".", lw=0.8)
+        axes[0, j].set_title(name, fontsize=9)
+        axes[0, j].set_ylabel("cumulative certified time (s)")
+        axes[1, j].set_ylabel("ground-truth checks per query")
+        axes[1, j].set_yscale("log")
+        axes[1, j].set_xlabel("query")
+        axes[0, j].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenes", default="paper/pareto-0,paper/pareto-1,paper/pareto-2")
+    ap.add_argument("--queries", type=int, default=50)
+    ap.add_argument("--time", type=float, default=10.0, help="seconds per certified query (learned share, then fallback)")
+    ap.add_argument("--lazyprm-time", type=float, default=5.0, help="seconds per query for the prior-free roadmap")
+    ap.add_argument("--train", type=int, default=30000, help="uniform training samples of the model")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--quick", action="store_true", help=f"a smoke run: {QUICK}, a small model {QUICK_MODEL}")
+    ap.add_argument("--out", type=Path, default=Path("results/query_stream"))
+    args = ap.parse_args(argv)
+    settings: dict = {}
+    if args.quick:
+        for k, v in QUICK.items():
+            setattr(args, k, v)
+        settings = dict(QUICK_MODEL)
+    if args.queries < 1 or not args.time > 0 or not args.lazyprm_time > 0:
+        ap.error("--queries, --time and --lazyprm-time must be positive")
+    set_ompl_log_level("error")
+    started = time.perf_counter()
+    scenes = [s for s in args.scenes.split(",") if s]
+    rows, prep = [], {}
+    for name in scenes:
+        print(f"{name}: model, then {args.queries} queries x {len(METHODS)} methods", flush=True)
+        r, p = run_scene(name, args, settings)
+        rows += r
+        prep[name] = p
+    per_scene = {name: aggregate([r for r in rows if r["scene"] == name]) for name in scenes}
+    overall = aggregate(rows)
+    elapsed = time.perf_counter() - started
+    g, rm, lz = overall["groundtruth"], overall["roadmap"], overall["lazyprm"]
+    ratios = {
+        "total_time_roadmap_over_gt": rm["total_seconds"] / g["total_seconds"],
+        "last10_checks_roadmap_over_gt": rm["gt_checks_per_query_last10"] / g["gt_checks_per_query_last10"],
+        "loop_checks_roadmap_over_lazyprm": rm["gt_loop_checks_per_query"] / max(lz["gt_loop_checks_per_query"], 1e-9),
+        "checks_roadmap_over_lazyprm": rm["gt_checks_per_query"] / max(lz["gt_checks_per_query"], 1e-9),
+    }
+    # break-even cost of a ground-truth check: time outside ground truth + c * checks, equal for both
+    n_g, n_r = g["gt_checks_per_query"], rm["gt_checks_per_query"]
+    a_g = (g["total_seconds"] - g["gt_seconds"]) / g["queries"]
+    a_r = (rm["total_seconds"] - rm["gt_seconds"]) / rm["queries"]
+    measured_c = g["gt_seconds"] / max(g["gt_checks_per_query"] * g["queries"], 1)
+    break_even = (a_r - a_g) / (n_g - n_r) if n_g > n_r else math.inf
+    meta = {"scenes": scenes, "queries": args.queries, "time_s": args.time, "lazyprm_time_s": args.lazyprm_time,
+            "train": args.train, "seed": args.seed, "quick": args.quick, "model_settings": settings or "paper",
+            "machine": f"{platform.machine()} {platform.processor()}, {platform.python_version()}",
+            "elapsed_s": elapsed, "measured_gt_us_per_check": 1e6 * measured_c,
+            "break_even_gt_us_per_check": 1e6 * break_even if math.isfinite(break_even) else None}
+    result = {"meta": meta, "preparation": prep, "per_scene": per_scene, "overall": overall, "ratios": ratios}
+    args.out.mkdir(parents=True, exist_ok=True)
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=list(rows[0]))
+    w.writeheader()
+    w.writerows(rows)
+    atomic_write_text(args.out / "queries.csv", buf.getvalue())
+    atomic_write_text(args.out / "summary.json", json.dumps(result, indent=1, default=str))
+    _plot(args.out / "stream.png", rows, scenes)
+    text = _markdown(result)
+    atomic_write_text(args.out / "summary.md", text)
+    print(text)
+    return result
+
+
+def _markdown(res: dict) -> str:
+    m = res["meta"]
+    f = lambda v, d=2: "-" if v is None or (isinstance(v, float) and not math.isfinite(v)) else f"{v:.{d}f}"  # noqa: E731
+    lines = [
+        "# Certified query stream: persistent learned roadmap vs ground-truth planning", "",
+        f"Scenes {', '.join(m['scenes'])}; {m['queries']} queries each (free endpoints, colliding straight line), "
+        f"answered in order; {m['time_s']} s per query ({m['lazyprm_time_s']} s for lazyprm), half of it for the "
+        f"learned pipeline before a ground-truth fallback. Model: DeepCollide {m['model_settings']}, "
+        f"{m['train']} uniform samples (cost below, not in the totals). Machine {m['machine']}; "
+        f"this run took {m['elapsed_s']:.0f} s. Every path certified at 1/4 of the planning resolution.", "",
+        "| scene | method | certified | learned % | total s | median s | GT checks / query | last 10 | GT loop checks / query "
+        "| median length rad | re-check fails (1/4, 1/8) |",
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---|",
+    ]
+    for scene, agg in [*res["per_scene"].items(), ("all", res["overall"])]:
+        for meth, a in agg.items():
+            lines.append(
+                f"| {scene} | {meth} | {a['certified']}/{a['queries']} | {f(100 * a['learned_share'], 0)} "
+                f"| {f(a['total_seconds'], 1)} | {f(a['median_seconds'], 3)} | {a['gt_checks_per_query']:.0f} "
+                f"| {a['gt_checks_per_query_last10']:.0f} | {a['gt_loop_checks_per_query']:.0f} "
+                f"| {f(a['median_length_rad'], 1)} | {a['recheck_failures']}, {a['half_resolution_recheck_failures']} |")
+    r = res["ratios"]
+    lines += [
+        "", "## Targets", "",
+        f"- total certified time, roadmap / ground truth: {r['total_time_roadmap_over_gt']:.2f} (target <= 0.33: "
+        f"{'met' if r['total_time_roadmap_over_gt'] <= 1 / 3 else 'NOT met'})",
+        f"- GT checks per query over the last 10, roadmap / ground truth: {r['last10_checks_roadmap_over_gt']:.2f} "
+        f"(target <= 0.20: {'met' if r['last10_checks_roadmap_over_gt'] <= 0.2 else 'NOT met'})",
+        f"- GT edge checks in the loop, learned prior / prior-free: {r['loop_checks_roadmap_over_lazyprm']:.2f} "
+        f"(target <= 0.5: {'met' if r['loop_checks_roadmap_over_lazyprm'] <= 0.5 else 'NOT met'}); all GT checks: "
+        f"{r['checks_roadmap_over_lazyprm']:.2f}",
+        f"- measured ground-truth cost {f(m['measured_gt_us_per_check'], 0)} us per check; break-even cost above which "
+        f"the roadmap beats ground-truth planning per query: {f(m['break_even_gt_us_per_check'], 0)} us",
+        "", "## Once per scene (not in the totals)", "",
+    ]
+    for scene, p in res["preparation"].items():
+        lines.append(f"- {scene}: model {'trained now' if p['trained_now'] else 'loaded from the cache'} in "
+                     f"{p['model_seconds']:.1f} s (training alone {f(p['train_seconds'], 1)} s on {p['train_samples']} "
+                     f"samples); roadmap memory at the end: {p.get('roadmap_memory')}")
+    lines += ["", "![stream](stream.png)", ""]
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,232 @@
+"""Certified planning (dcplan.planning.certify, dcplan.planning.roadmap) on the demo scene.
+
+Every strategy returns only paths an independent ground-truth check accepts at the verification
+resolution; the learned roadmap must do its work with the model (few ground-truth checks, paths
+from the learned pipeline, not from the ground-truth fallback), and the same assertions fail for a
+useless prior that calls everything free (the negative control), so they cannot pass on fallback
+or repair alone.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from dcplan.cli import main
+from dcplan.errors import PlanningError
+from dcplan.groundtruth import GroundTruth
+from dcplan.models import DeepCollide
+from dcplan.planning import random_query, set_ompl_log_level, verify_path
+from dcplan.planning.certify import STRATEGIES, Certifier, learned_share
+from dcplan.planning.roadmap import COLLIDES, FREE, CorrectedChecker, LazyRoadmap, edge_states, first_collision
+
+set_ompl_log_level("error")
+MODEL = {"L": 6, "width": 64, "epochs": 20, "patience": 0, "threads": 1, "seed": 0}
+
+
+class AlwaysFree:
+    """A useless learned checker: everything is free."""
+
+    kind = "always-free"
+
+    def check(self, q):
+        return np.zeros(len(np.atleast_2d(q)), dtype=bool)
+
+    def collides_one(self, q):
+        return False
+
+
+@pytest.fixture(scope="module")
+def model(demo_scene):
+    from dcplan.dataset import sample_uniform
+
+    ds = sample_uniform(demo_scene, 8000, seed=21, workers=1)
+    return DeepCollide(demo_scene, **MODEL).fit(ds)
+
+
+@pytest.fixture(scope="module")
+def queries(demo_scene, gt):
+    rng = np.random.default_rng(5)
+    return [random_query(demo_scene, rng, gt) for _ in range(4)]
+
+
+def _run(scene, gt, model, strategy, queries, time=4.0, memory=True):
+    cert = Certifier(scene, gt, model, strategy=strategy, seed=1)
+    out = []
+    for k, (s, g) in enumerate(queries):
+        if not memory:
+            cert = Certifier(scene, gt, model, strategy=strategy, seed=k)
+        out.append(cert.query(s, g, time=time, seed=k))
+    return out
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("strategy", STRATEGIES)
+def test_each_strategy_returns_only_ground_truth_valid_paths(demo_scene, gt, model, queries, strategy):
+    results = _run(demo_scene, gt, model if strategy in ("roadmap", "repair") else None, strategy, queries)
+    fresh = GroundTruth(demo_scene)  # an independent checker object re-checks every returned path
+    try:
+        for r in results:
+            assert r.found, f"{strategy}: no path ({r.as_dict()})"
+            assert len(r.waypoints) >= 2
+            assert verify_path(r.waypoints, fresh, r.resolution).valid
+            assert "uncounted_ground_truth_checks" not in r.detail
+            assert r.total_ground_truth_checks > 0
+    finally:
+        fresh.close()
+
+
+@pytest.fixture(scope="module")
+def cluttered():
+    """paper/dof-2arms-0 (14 DoF, ~73 % of C-space in collision), a model on 10k samples, 5 queries."""
+    from dcplan.dataset import sample_uniform
+    from dcplan.scene import load_scene
+
+    scene = load_scene("paper/dof-2arms-0")
+    checker = GroundTruth(scene)
+    model = DeepCollide(scene, **MODEL).fit(sample_uniform(scene, 10_000, seed=21, workers=1))
+    rng = np.random.default_rng(5)
+    queries = [random_query(scene, rng, checker) for _ in range(5)]
+    yield scene, checker, model, queries
+    checker.close()
+
+
+def learned_did_the_work(results, baseline) -> bool:
+    """The learned pipeline found every path itself, with its prior rejecting edges, spending (median
+    over queries) at most half the ground-truth checks of ground-truth planning on the same query."""
+    ratio = np.median([r.total_ground_truth_checks / b.total_ground_truth_checks for r, b in zip(results, baseline)])
+    prior = sum(r.detail["roadmap"]["edges_rejected_by_prior"] for r in results)
+    return all(r.found and r.source == "learned" for r in results) and prior > 0 and ratio <= 0.5
+
+
+@pytest.mark.slow
+def test_roadmap_does_the_work_and_a_useless_prior_does_not(cluttered):
+    scene, gt, model, queries = cluttered
+    baseline = _run(scene, gt, None, "groundtruth", queries, time=6.0)
+    assert all(b.found for b in baseline)
+    learned = _run(scene, gt, model, "roadmap", queries, time=6.0, memory=False)
+    assert learned_did_the_work(learned, baseline), [r.as_dict() for r in learned]
+    # negative control: the same pipeline and assertion with a prior that says "free" everywhere
+    control = _run(scene, gt, AlwaysFree(), "roadmap", queries, time=6.0, memory=False)
+    assert not learned_did_the_work(control, baseline)
+
+
+@pytest.mark.slow
+def test_endpoint_the_model_calls_colliding_is_honoured(demo_scene, gt, model):
+    rng = np.random.default_rng(3)
+    q = rng.uniform(demo_scene.lower, demo_scene.upper, (4000, demo_scene.dof))
+    refused = q[model.check(q) & ~gt.check(q)]  # free by ground truth, colliding by the model
+    assert len(refused) >= 2
+    start, goal = refused[0], refused[1]
+    with pytest.raises(PlanningError):  # plain learned planning refuses the endpoint ...
+        from dcplan.planning import plan
+
+        plan(demo_scene, model, start, goal, time=1.0)
+    r = Certifier(demo_scene, gt, model, strategy="roadmap").query(start, goal, time=6.0)
+    assert r.found and np.allclose(r.waypoints[0], start) and np.allclose(r.waypoints[-1], goal)
+    assert verify_path(r.waypoints, gt, r.resolution).valid
+
+
+def test_corrected_checker_routes_answers(demo_scene, gt, model):
+    rng = np.random.default_rng(0)
+    anchor = rng.uniform(demo_scene.lower, demo_scene.upper)
+    hit = rng.uniform(demo_scene.lower, demo_scene.upper)
+    c = CorrectedChecker(AlwaysFree(), gt, anchor[None], hit[None], trust_radius=0.5, hit_radius=0.3)
+    near_anchor = anchor + 0.01
+    assert c.collides_one(near_anchor) == bool(gt.check(near_anchor[None])[0])
+    assert c.ground_truth_checks == 1
+    assert c.collides_one(hit + 0.01)  # near a known collision
+    far = np.where(anchor > 0, anchor - 2.0, anchor + 2.0)
+    assert not c.collides_one(far)  # elsewhere: the (always-free) model
+    assert c.check(np.stack([near_anchor, hit, far])).tolist() == [bool(gt.check(near_anchor[None])[0]), True, False]
+
+
+def test_first_collision_walks_coarse_to_fine(demo_scene, gt):
+    rng = np.random.default_rng(1)
+    a, b = (rng.uniform(demo_scene.lower, demo_scene.upper) for _ in range(2))
+    q = edge_states(a, b, 0.05)
+    labels = gt.check(q)
+    row, checked = first_collision(lambda x: bool(gt.check(x[None])[0]), q)
+    assert (row is None) == (not labels.any())
+    if row is not None:
+        assert labels[row] and checked <= len(q)
+    else:
+        assert checked == len(q)
+
+
+@pytest.mark.slow
+def test_memory_persists_and_is_bound_to_scene_model_and_resolution(demo_scene, gt, model, queries, tmp_path):
+    cert = Certifier(demo_scene, gt, model, strategy="roadmap", seed=0)
+    first = [cert.query(s, g, time=4.0) for s, g in queries[:3]]
+    assert all(r.found for r in first)
+    rm = cert.memory
+    path = tmp_path / "memory.safetensors"
+    rm.save(path, model.identity())
+    back = LazyRoadmap.load(path, demo_scene, prior=model, model_id=model.identity(), resolution=rm.resolution)
+    assert back.stats() == rm.stats()
+    assert np.array_equal(back.e_gt, rm.e_gt) and np.array_equal(back.q, rm.q)
+    # the same query again: every edge of the answer was proven before, so ground truth only checks endpoints
+    again = Certifier(demo_scene, gt, model, strategy="roadmap", memory=back).query(*queries[0], time=4.0)
+    assert again.found and again.ground_truth_checks["loop"] <= 2 + 0 * again.rounds
+    assert (back.e_gt == FREE).sum() >= (rm.e_gt == FREE).sum()
+    with pytest.raises(PlanningError, match="another learned prior"):
+        LazyRoadmap.load(path, demo_scene, prior=model, model_id="0" * 16)
+    with pytest.raises(PlanningError, match="scene"):
+        from dcplan.scene import load_scene
+
+        LazyRoadmap.load(path, load_scene("paper/pareto-0"), model_id=model.identity())
+    with pytest.raises(PlanningError, match="rad"):
+        LazyRoadmap.load(path, demo_scene, prior=model, model_id=model.identity(), resolution=rm.resolution * 2)
+    bad = tmp_path / "corrupt.safetensors"
+    bad.write_bytes(path.read_bytes()[: len(path.read_bytes()) // 2])
+    with pytest.raises(PlanningError, match="corrupt.safetensors"):
+        LazyRoadmap.load(bad, demo_scene, model_id=model.identity())
+    assert (rm.e_gt == COLLIDES).sum() + (rm.e_gt == FREE).sum() > 0
+
+
+def test_bad_strategy_and_budgets_are_one_line_errors(demo_scene, gt, model):
+    with pytest.raises(PlanningError, match="unknown strategy 'fastest'"):
+        Certifier(demo_scene, gt, model, strategy="fastest")
+    with pytest.raises(PlanningError, match="needs a learned checker"):
+        Certifier(demo_scene, gt, None, strategy="roadmap")
+    cert = Certifier(demo_scene, gt, model, strategy="roadmap")
+    q = np.zeros(demo_scene.dof)
+    for bad in (-1.0, 0.0, float("nan"), float("inf")):
+        with pytest.raises(PlanningError, match="time"):
+            cert.query(q, q, time=bad)
+
+
+@pytest.mark.slow
+def test_cli_plan_certify_with_memory(tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("DCPLAN_CACHE", str(tmp_path / "cache"))
+    out, mem = tmp_path / "p.json", tmp_path / "mem.safetensors"
+    args = ["plan", "--scene", "demo", "--checker", "groundtruth", "--start", "random", "--goal", "random",
+            "--certify", "lazyprm", "--memory", str(mem), "--time", "5", "-o", str(out)]
+    assert main(args) == 0
+    data = json.loads(out.read_text())
+    assert data["certified"]["strategy"] == "lazyprm" and data["certified"]["found"]
+    assert data["verification"]["valid"] and len(data["waypoints"]) >= 2
+    assert mem.exists()
+    assert main([*args[:-2], "--seed", "1", "-o", str(out)]) == 0
+    assert "earlier queries" in capsys.readouterr().out
+    base = ["plan", "--scene", "demo", "--checker", "groundtruth", "--start", "random", "--goal", "random",
+            "-o", str(tmp_path / "x.json")]
+    for extra, message in ((["--certify", "fastest"], "unknown strategy"),
+                           (["--memory", str(mem)], "--memory applies to --certify"),
+                           (["--certify", "roadmap"], "must be a learned model")):
+        assert _rc(base + extra) == 2
+        assert message in capsys.readouterr().err
+    mem.write_bytes(b"not a memory file")
+    assert main(args) == 2
+    assert "not a readable dcplan memory file" in capsys.readouterr().err
+    assert not (tmp_path / "x.json").exists()
+
+
+def _rc(argv):
+    """The CLI's exit status, whether it returns it or argparse exits with it."""
+    try:
+        return main(argv)
+    except SystemExit as exc:
+        return int(exc.code)
