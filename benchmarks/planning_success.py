@@ -61,8 +61,13 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--train", type=int, default=30000, help="uniform training samples per model")
     ap.add_argument("--thresholds", default="-0.5,0,0.5,1", help="DeepCollide thresholds for the safety knob")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--certify", default=None, metavar="S,S,...",
+                    help="instead: certified single queries with these strategies (e.g. groundtruth,roadmap,repair,"
+                         "lazyprm; dcplan.planning.certify), each from an empty memory, with break-even costs")
     ap.add_argument("--out", type=Path, default=Path("results/planning_success"))
     args = ap.parse_args(argv)
+    if args.certify:
+        return certified(args)
     presets = [p for p in args.presets.split(",") if p]
     thresholds = [float(t) for t in args.thresholds.split(",") if t]
     all_rows, knob_rows = [], []
@@ -139,6 +144,84 @@ def main(argv: list[str] | None = None) -> dict:
     atomic_write_text(args.out / "summary.json", json.dumps({"summary": summary, "safety_knob": knob}, indent=1))
     print(text)
     return {"summary": summary, "safety_knob": knob}
+
+
+def break_even_us(rows: list[dict], base: list[dict]) -> float:
+    """Ground-truth cost per check (us) above which ``rows`` beat ``base`` in mean total time.
+
+    Each side's time is (time outside ground truth) + c x (ground-truth checks), from the measured
+    means; inf when the strategy does not spend fewer checks, nan-free.
+    """
+    from dcplan.planbench import gt_checks_total
+
+    a_x = float(np.mean([r["total_s"] - r["gt_s"] for r in rows]))
+    a_g = float(np.mean([r["total_s"] - r["gt_s"] for r in base]))
+    n_x = float(np.mean([gt_checks_total(r) for r in rows]))
+    n_g = float(np.mean([gt_checks_total(r) for r in base]))
+    if n_x >= n_g:
+        return math.inf
+    return max(0.0, 1e6 * (a_x - a_g) / (n_g - n_x))
+
+
+def certified(args: argparse.Namespace) -> dict:
+    """Certified single queries per strategy on each scene's test problems (RRTConnect)."""
+    import time as _time
+
+    from dcplan.planbench import gt_checks_total
+
+    t0 = _time.perf_counter()
+    strategies = [s for s in args.certify.split(",") if s]
+    rows: list[dict] = []
+    for name in [s for s in args.scenes.split(",") if s]:
+        scene = load_scene(name)
+        problems = load_problems(PROBLEMS / f"{name.split('/')[-1]}-test.json", scene)
+        dc, _ = cached_model(scene, "deepcollide", args.train, args.seed, {}, progress=True)
+        gt = GroundTruth(scene)
+        entries = [CheckerEntry(f"{'groundtruth' if s in ('groundtruth', 'lazyprm') else 'deepcollide'}+{s}",
+                                gt if s in ("groundtruth", "lazyprm") else dc, None, s) for s in strategies]
+        rs = run_plan_benchmark(scene, problems, entries, ["RRTConnect"], runs=args.runs, time=args.time,
+                                out_dir=args.out / name.replace("/", "_"), seed=args.seed)
+        for r in rs:
+            r["scene"] = name
+        rows += rs
+    by = defaultdict(list)
+    for r in rows:
+        by[r["strategy"]].append(r)
+    base = by.get("groundtruth", [])
+    summary = {}
+    for st, rs in by.items():
+        ok = [r for r in rs if r["success"]]
+        summary[st] = {
+            "runs": len(rs), "success_rate": len(ok) / len(rs),
+            "learned_share": float(np.mean([r["source"] == "learned" for r in ok])) if ok else math.nan,
+            "median_total_s": float(np.median([r["total_s"] for r in rs])),
+            "median_gt_checks": float(np.median([gt_checks_total(r) for r in rs])),
+            "median_length_rad": float(np.median([r["length_rad"] for r in ok])) if ok else math.nan,
+            "endpoint_refusals": sum(r["status"] == "start or goal invalid" for r in rs),
+            "break_even_us": break_even_us(rs, base) if base and st != "groundtruth" else math.nan,
+        }
+    g = summary.get("groundtruth")
+    lines = ["# Certified single queries: strategies vs ground-truth planning", "",
+             f"Scenes {args.scenes}, their 10 test problems each, {args.runs} run(s), RRTConnect, {args.time} s per query "
+             f"(learned strategies: half, then a ground-truth fallback); each query from an empty roadmap. DeepCollide "
+             f"paper setting on {args.train} uniform samples. Machine {platform.machine()} {platform.processor()}; "
+             f"{_time.perf_counter() - t0:.0f} s.", "",
+             "| strategy | runs | success % | learned % | median total s | vs GT | median GT checks | median length rad "
+             "| endpoint refusals | break-even GT us/check |", "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    for st, a in summary.items():
+        ratio = a["median_total_s"] / g["median_total_s"] if g else math.nan
+        lines.append(f"| {st} | {a['runs']} | {100 * a['success_rate']:.0f} | {100 * a['learned_share']:.0f} "
+                     f"| {a['median_total_s']:.3f} | {ratio:.2f}x | {a['median_gt_checks']:.0f} | {a['median_length_rad']:.1f} "
+                     f"| {a['endpoint_refusals']} | {a['break_even_us']:.0f} |")
+    if base:
+        c = 1e6 * sum(r["gt_s"] for r in base) / max(1, sum(gt_checks_total(r) for r in base))
+        lines += ["", f"Measured ground-truth cost in this run: {c:.0f} us per check (ground-truth strategy)."]
+    text = "\n".join(lines) + "\n"
+    args.out.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(args.out / "certified.md", text)
+    atomic_write_text(args.out / "certified.json", json.dumps({"summary": summary}, indent=1))
+    print(text)
+    return {"summary": summary}
 
 
 if __name__ == "__main__":

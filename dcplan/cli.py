@@ -430,7 +430,7 @@ def _plan_certified(args: argparse.Namespace, scene: object, preset: object, che
     from .files import atomic_write_text
     from .groundtruth import GroundTruth
     from .planning import random_free_configuration
-    from .planning.certify import Certifier
+    from .planning.certify import Certifier, path_json
     from .planning.roadmap import LazyRoadmap
 
     strategy = args.certify
@@ -472,16 +472,7 @@ def _plan_certified(args: argparse.Namespace, scene: object, preset: object, che
           f"({r.source}); {len(r.waypoints)} waypoints, length {r.length:.3f} rad")
     print(f"  ground-truth checks: {r.total_ground_truth_checks} ({checks or 'none'}), "
           f"{r.ground_truth_seconds:.3f} s inside ground truth")
-    data = {
-        "format": "dcplan-path", "version": 1, "scene": scene.name, "fingerprint": scene.fingerprint,  # type: ignore[attr-defined]
-        "checker": label, "preset": preset.as_dict(), "seed": args.seed,  # type: ignore[attr-defined]
-        "time_limit_seconds": args.time, "start": ends[0].tolist(), "goal": ends[1].tolist(),
-        "found": r.found, "exact": r.found, "status": "certified" if r.found else "not certified",
-        "path_length_rad": r.length, "resolution_rad": r.planning_resolution,
-        "waypoints": r.waypoints.tolist(),
-        "verification": {"checker": "groundtruth", "valid": r.found, "resolution_rad": r.resolution},
-        "certified": r.as_dict(),
-    }
+    data = path_json(scene, r, label, preset, args.seed, args.time, ends[0], ends[1])  # type: ignore[arg-type]
     atomic_write_text(args.output, json.dumps(data, indent=1) + "\n")
     print(f"wrote {args.output}")
     if args.memory is not None and cert.memory is not None:
@@ -794,8 +785,9 @@ def cmd_demo(args: argparse.Namespace) -> int:
                  html=not args.no_html)
     s = r.summary
     print(f"\ndemo on {s['scene']}: {s['checker']} held-out accuracy {100 * s['accuracy']:.1f} %, "
-          f"path {'found' if s['found'] else 'NOT found'} in {s['planning_s']:.2f} s, "
-          f"{'verified collision-free by ground truth' if s['verified'] else 'NOT verified'}; total {s['total_s']:.1f} s")
+          f"certified path {'found' if s['found'] else 'NOT found'} in {s['planning_s']:.2f} s ({s['source']}, "
+          f"{s['ground_truth_checks']} ground-truth checks), "
+          f"{'re-checked collision-free by ground truth' if s['verified'] else 'NOT verified'}; total {s['total_s']:.1f} s")
     print(f"wrote {r.path_file}" + (f" and {r.html_file} (open it in a browser: no server needed)" if r.html_file else ""))
     return 0 if s["found"] and s["verified"] else 1
 

@@ -2,9 +2,10 @@
 
 ``dcplan demo`` on the shipped ``demo`` scene: label uniform samples with ground truth, train
 DeepCollide (or reuse the cached model for that scene fingerprint), measure accuracy on a held-out
-set, plan a random hard query (start and goal free, straight line colliding) with RRTConnect and
-the learned checker, verify the path densely with ground truth (repairing it when invalid), and
-write the path (JSON) and an HTML replay.
+set, answer a random hard query (start and goal free under ground truth, straight line colliding)
+with certified planning (the persistent learned roadmap, ``dcplan.planning.certify``; its memory
+is kept in the cache for later demos of the same scene and model), re-check the path with an
+independent ground-truth pass, and write the path (JSON) and an HTML replay.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from .cache import TEST_SEED_OFFSET, cached_model, cached_uniform, model_path
+from .cache import TEST_SEED_OFFSET, cache_dir, cached_model, cached_uniform, model_path
 from .files import atomic_write_text
 from .groundtruth import GroundTruth
 from .metrics import confusion, inference_timings
@@ -75,7 +76,9 @@ def run_demo(
     log: Any = print,
 ) -> DemoResult:
     """Run the main job on ``scene``; write ``out/path.json`` and ``out/replay.html``."""
-    from .planning import DEFAULT_VERIFY_FACTOR, plan, random_query, set_ompl_log_level, verify_and_repair
+    from .planning import random_query, set_ompl_log_level, verify_path
+    from .planning.certify import DEFAULT_STRATEGY, Certifier, path_json
+    from .planning.roadmap import LazyRoadmap
 
     set_ompl_log_level("error")
     out = Path(out)
@@ -97,28 +100,34 @@ def run_demo(
 
     gt = GroundTruth(scene)
     rng = np.random.default_rng(seed)
-    log("[3/5] a hard query: start and goal free under ground truth and the model, straight line colliding ...")
-    start, goal = random_query(scene, rng, gt, model)
-    log(f"[4/5] RRTConnect with {kind} as the checker ({time_limit} s limit) ...")
-    result = plan(scene, model, start, goal, time=time_limit, seed=seed, ground_truth=gt, name=kind)
-    log(f"      {result.status.lower()} in {result.planning_seconds:.3f} s (+{result.simplify_seconds:.3f} s simplifying); "
-        f"{result.counts.states} states and {result.counts.motions} motions checked by the model")
+    log("[3/5] a hard query: start and goal free under ground truth, straight line colliding ...")
+    start, goal = random_query(scene, rng, gt)
+    memory_file = cache_dir() / "memory" / f"{scene.fingerprint}-{kind}-{model.identity()}.safetensors"
+    cert = Certifier(scene, gt, model, strategy=DEFAULT_STRATEGY, seed=seed)
+    memory = None
+    if memory_file.exists():
+        memory = LazyRoadmap.load(memory_file, scene, prior=model, model_id=model.identity(), resolution=cert.resolution)
+        cert = Certifier(scene, gt, model, strategy=DEFAULT_STRATEGY, memory=memory, seed=seed)
+    log(f"[4/5] certified planning ({DEFAULT_STRATEGY}: lazy roadmap with {kind} as the prior, ground truth checks "
+        f"only the candidate edges the model calls free; memory {memory_file}"
+        f"{f' with {memory.n_edges} edges from {memory.queries} earlier queries' if memory else ', new'}) ...")
+    result = cert.query(start, goal, time=time_limit, seed=seed)
+    g = result.ground_truth_checks
+    log(f"      {'certified' if result.found else 'NOT certified'} in {result.seconds:.3f} s ({result.source}): "
+        f"{len(result.waypoints)} waypoints, length {result.length:.2f} rad; {result.total_ground_truth_checks} "
+        f"ground-truth checks ({', '.join(f'{k} {v}' for k, v in g.items() if v)})")
     verified = False
-    if result.exact:
-        chk = verify_and_repair(scene, result.waypoints, gt, result.resolution * DEFAULT_VERIFY_FACTOR,
-                                time=time_limit, seed=seed)
-        v = chk.verification
-        log(f"[5/5] ground-truth verification at {v.resolution:.4f} rad ({v.states_checked} checks, {v.seconds:.2f} s): "
-            f"{'collision-free' if v.valid else f'in collision from segment {v.first_colliding_segment}'}")
-        if chk.repair is not None:
-            log(f"      repair: {chk.repair.stretches_replanned} stretches replanned with ground truth in "
-                f"{chk.repair.seconds:.2f} s: {'collision-free' if chk.valid else 'still in collision'}")
-        result.waypoints = chk.waypoints
-        result.verification = chk.as_dict(result.resolution)
-        verified = chk.valid
+    if result.found:
+        v = verify_path(result.waypoints, gt, result.resolution)
+        log(f"[5/5] independent ground-truth re-check at {v.resolution:.4f} rad ({v.states_checked} checks, "
+            f"{v.seconds:.2f} s): {'collision-free' if v.valid else 'IN COLLISION'}")
+        verified = v.valid
+    assert cert.memory is not None
+    cert.memory.save(memory_file, model.identity())
     out.mkdir(parents=True, exist_ok=True)
     path_file = out / "path.json"
-    atomic_write_text(path_file, json.dumps(result.to_json(), indent=1) + "\n")
+    data = path_json(scene, result, kind, "RRTConnect", seed, time_limit, start, goal)
+    atomic_write_text(path_file, json.dumps(data, indent=1) + "\n")
     html_file = None
     if html and result.found:
         from .viz import write_html
@@ -129,7 +138,8 @@ def run_demo(
         "scene": scene.name, "fingerprint": scene.fingerprint, "checker": kind, "train_samples": n_train,
         "occupancy": train.occupancy, "accuracy": c.accuracy, "tpr": c.tpr, "tnr": c.tnr,
         "per_config_us": timing["per_config_us"], "model_trained_now": trained, "data_s": t_data, "train_s": t_train,
-        "found": result.exact, "planning_s": result.planning_seconds, "verified": verified,
+        "found": result.found, "planning_s": result.seconds, "verified": verified, "source": result.source,
+        "ground_truth_checks": result.total_ground_truth_checks,
         "waypoints": len(result.waypoints), "total_s": time.perf_counter() - t0,
     }
     gt.close()

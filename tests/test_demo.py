@@ -21,6 +21,7 @@ def test_demo_end_to_end_and_model_cache(demo_scene, tmp_path, monkeypatch):
     assert s["accuracy"] > max(s["occupancy"], 1 - s["occupancy"])  # beats the majority class
     data = json.loads(r.path_file.read_text())
     assert data["fingerprint"] == demo_scene.fingerprint and data["verification"]["valid"] is True
+    assert data["certified"]["strategy"] == "roadmap" and data["certified"]["found"]
     w = load_path(r.path_file, demo_scene)
     np.testing.assert_allclose(w[0], data["start"])
     np.testing.assert_allclose(w[-1], data["goal"])

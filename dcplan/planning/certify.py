@@ -265,6 +265,22 @@ class Certifier:
             self.memory.add_certified_path(out.waypoints)
 
 
+def path_json(scene: Scene, r: Certified, checker: str, preset: Any, seed: int, time: float,
+              start: NDArray[np.float64], goal: NDArray[np.float64]) -> dict[str, Any]:
+    """The path file (``dcplan-path`` v1, what the viewer reads) of a certified query."""
+    preset = load_preset(preset)
+    return {
+        "format": "dcplan-path", "version": 1, "scene": scene.name, "fingerprint": scene.fingerprint,
+        "checker": checker, "preset": preset.as_dict(), "seed": int(seed), "time_limit_seconds": float(time),
+        "start": np.asarray(start).tolist(), "goal": np.asarray(goal).tolist(),
+        "found": r.found, "exact": r.found, "status": "certified" if r.found else "not certified",
+        "path_length_rad": r.length, "resolution_rad": r.planning_resolution,
+        "waypoints": r.waypoints.tolist(),
+        "verification": {"checker": "groundtruth", "valid": r.found, "resolution_rad": r.resolution},
+        "certified": r.as_dict(),
+    }
+
+
 def learned_share(results: list[Certified]) -> float:
     """Fraction of found paths that came from the learned pipeline (not a ground-truth fallback)."""
     found = [r for r in results if r.found]

@@ -133,7 +133,7 @@ class QueryReport:
             inside the endpoints' trust radius while growing).
         model_states: states the learned prior was asked about (edges and growth).
         edges_rejected_by_prior / edges_rejected_by_ground_truth / edges_certified: counts in
-            this query; reused_edges: certified edges of the returned path proven by earlier queries.
+            this query; reused_edges: edges of the returned path proven before its last search.
     """
 
     found: bool
@@ -353,9 +353,8 @@ class LazyRoadmap:
             if gt_one(q):
                 raise PlanningError(f"{what} configuration is in collision according to ground truth")
         self.queries += 1
-        s, g = (int(i) for i in self.add_vertices(ends, FREE))
+        s, g = (self._endpoint_vertex(q) for q in ends)
         self._current = (s, g)
-        self.connect(np.array([s, g]))
         use_prior = self.prior is not None
         while rep.rounds < max_rounds and _time.perf_counter() - t0 < time:
             rep.rounds += 1
@@ -368,16 +367,28 @@ class LazyRoadmap:
                 continue
             if self._vertices_collide(path, gt_one, rep):
                 continue
+            before = {e for e in eids if self.e_gt[e] == FREE}
             if self._edges_collide(eids, gt_one, rep):
                 continue
+            rep.reused_edges = len(before)
             rep.found = True
             rep.waypoints = self.q[path].copy()
             rep.path_edges = len(eids)
             break
-        if rep.found:
-            rep.reused_edges = rep.path_edges - rep.edges_certified  # lower bound; see below
         rep.seconds = _time.perf_counter() - t0
         return rep
+
+    def _endpoint_vertex(self, q: NDArray[np.float64]) -> int:
+        """The vertex at ``q`` (an earlier query's endpoint), or a new one joined to its neighbours."""
+        if self.n_vertices:
+            d2 = ((self.q - q) ** 2).sum(axis=1)
+            i = int(np.argmin(d2))
+            if d2[i] < 1e-18:
+                self.v_gt[i] = FREE
+                return i
+        v = self.add_vertices(q[None], FREE)
+        self.connect(v)
+        return int(v[0])
 
     def _prior_rejects(self, eids: list[int], s: int, g: int, rep: QueryReport) -> bool:
         """Check the path's unchecked edges with the prior; mark and report whether any collides."""
