@@ -363,10 +363,12 @@ def cmd_plan(args: argparse.Namespace) -> int:
     preset = load_preset(args.preset)
     if args.memory is not None and args.certify is None:
         raise DcplanError("--memory applies to --certify roadmap|lazyprm")
-    if args.certify is not None:
+    if args.certify is not None:  # before any model is loaded or trained
         from .planning.certify import validate_strategy
 
-        validate_strategy(args.certify)  # before any model is loaded or trained
+        validate_strategy(args.certify)
+        if not (np.isfinite(args.time) and args.time > 0):
+            raise DcplanError(f"--time: expected a positive finite number of seconds, got {args.time}")
     checker, label = load_checker(args.checker, scene, args.threshold)
     if args.certify is not None:
         return _plan_certified(args, scene, preset, checker, label)
@@ -431,7 +433,6 @@ def _plan_certified(args: argparse.Namespace, scene: object, preset: object, che
     from .groundtruth import GroundTruth
     from .planning import random_free_configuration
     from .planning.certify import Certifier, path_json
-    from .planning.roadmap import LazyRoadmap
 
     strategy = args.certify
     exact = isinstance(checker, GroundTruth)
@@ -445,18 +446,11 @@ def _plan_certified(args: argparse.Namespace, scene: object, preset: object, che
     if strategy in ("roadmap", "repair") and model is None:
         raise DcplanError(f"--certify {strategy}: --checker must be a learned model, not groundtruth")
     gt = checker if exact else GroundTruth(scene)  # type: ignore[arg-type]
-    memory = None
-    model_id = model.identity() if model is not None and strategy == "roadmap" else None  # type: ignore[attr-defined]
+    cert = Certifier(scene, gt, model, strategy=strategy, preset=preset, seed=args.seed)  # type: ignore[arg-type]
     if args.memory is not None and args.memory.exists():
-        from .planning.verify import DEFAULT_VERIFY_FACTOR
-        from .planning.space import JointSpace
-
-        res = JointSpace(scene, preset.segment_fraction).resolution * DEFAULT_VERIFY_FACTOR  # type: ignore[arg-type, attr-defined]
-        memory = LazyRoadmap.load(args.memory, scene, prior=model if strategy == "roadmap" else None,  # type: ignore[arg-type]
-                                  model_id=model_id, resolution=res)
+        memory = cert.load_memory(args.memory)
         print(f"memory {args.memory}: {memory.n_vertices} vertices, {memory.n_edges} edges "
-              f"({int((memory.e_gt == 1).sum())} certified) from {memory.queries} earlier queries")
-    cert = Certifier(scene, gt, model, strategy=strategy, preset=preset, memory=memory, seed=args.seed)  # type: ignore[arg-type]
+              f"({memory.stats()['edges_certified']} certified) from {memory.queries} earlier queries")
     rng = np.random.default_rng(args.seed)
     ends = []
     for what in ("start", "goal"):
@@ -476,7 +470,7 @@ def _plan_certified(args: argparse.Namespace, scene: object, preset: object, che
     atomic_write_text(args.output, json.dumps(data, indent=1) + "\n")
     print(f"wrote {args.output}")
     if args.memory is not None and cert.memory is not None:
-        cert.memory.save(args.memory, model_id)
+        cert.save_memory(args.memory)
         print(f"wrote {args.memory} ({cert.memory.n_vertices} vertices, {cert.memory.n_edges} edges)")
     if args.html and r.found:
         from .viz import write_html
@@ -711,6 +705,8 @@ def cmd_bench_plan(args: argparse.Namespace) -> int:
     strategies = args.certify or []
     if args.persistent and not strategies:
         raise DcplanError("--persistent applies to --certify roadmap|lazyprm")
+    if strategies and not (np.isfinite(args.time) and args.time > 0):  # before any model is loaded
+        raise DcplanError(f"--time: expected a positive finite number of seconds, got {args.time}")
     entries = []
     for spec in [c.strip() for c in args.checkers.split(",") if c.strip()]:
         checker, _ = load_checker(spec, scene)
@@ -728,8 +724,6 @@ def cmd_bench_plan(args: argparse.Namespace) -> int:
     if not entries:
         raise DcplanError(f"--certify {','.join(strategies)}: no strategy fits --checkers {args.checkers} "
                           "(groundtruth and lazyprm take 'groundtruth'; roadmap and repair take a model)")
-    if args.time <= 0 or not np.isfinite(args.time):
-        raise DcplanError(f"--time: expected a positive finite number of seconds, got {args.time}")
     presets = [p.strip() for p in args.presets.split(",") if p.strip()]
     rows = run_plan_benchmark(scene, problems, entries, presets, runs=args.runs, time=args.time, out_dir=args.output,
                               seed=args.seed, repair=not args.no_repair, repair_time=args.repair_time,

@@ -78,7 +78,6 @@ def run_demo(
     """Run the main job on ``scene``; write ``out/path.json`` and ``out/replay.html``."""
     from .planning import random_query, set_ompl_log_level, verify_path
     from .planning.certify import DEFAULT_STRATEGY, Certifier, path_json
-    from .planning.roadmap import LazyRoadmap
 
     set_ompl_log_level("error")
     out = Path(out)
@@ -104,10 +103,7 @@ def run_demo(
     start, goal = random_query(scene, rng, gt)
     memory_file = cache_dir() / "memory" / f"{scene.fingerprint}-{kind}-{model.identity()}.safetensors"
     cert = Certifier(scene, gt, model, strategy=DEFAULT_STRATEGY, seed=seed)
-    memory = None
-    if memory_file.exists():
-        memory = LazyRoadmap.load(memory_file, scene, prior=model, model_id=model.identity(), resolution=cert.resolution)
-        cert = Certifier(scene, gt, model, strategy=DEFAULT_STRATEGY, memory=memory, seed=seed)
+    memory = cert.load_memory(memory_file) if memory_file.exists() else None
     log(f"[4/5] certified planning ({DEFAULT_STRATEGY}: lazy roadmap with {kind} as the prior, ground truth checks "
         f"only the candidate edges the model calls free; memory {memory_file}"
         f"{f' with {memory.n_edges} edges from {memory.queries} earlier queries' if memory else ', new'}) ...")
@@ -122,8 +118,7 @@ def run_demo(
         log(f"[5/5] independent ground-truth re-check at {v.resolution:.4f} rad ({v.states_checked} checks, "
             f"{v.seconds:.2f} s): {'collision-free' if v.valid else 'IN COLLISION'}")
         verified = v.valid
-    assert cert.memory is not None
-    cert.memory.save(memory_file, model.identity())
+    cert.save_memory(memory_file)
     out.mkdir(parents=True, exist_ok=True)
     path_file = out / "path.json"
     data = path_json(scene, result, kind, "RRTConnect", seed, time_limit, start, goal)

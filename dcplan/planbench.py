@@ -34,6 +34,7 @@ import numpy as np
 from .errors import PlanningError
 from .files import atomic_write_text
 from .groundtruth import GroundTruth
+from .planning.space import path_length
 from .problems import ProblemSet
 from .scene import Scene
 
@@ -220,7 +221,7 @@ def _one_run(scene, entry, exact_checker, preset, start, goal, time, seed, gt, r
                        repaired=chk.repair.valid)
         if chk.valid or row["found"]:
             w = chk.waypoints
-            row["length_rad"] = float(np.linalg.norm(np.diff(w, axis=0), axis=1).sum()) if len(w) > 1 else 0.0
+            row["length_rad"] = path_length(w)
             row["waypoints"] = len(w)
             row["_final"] = np.asarray(w).tolist()
     row["total_s"] = row["plan_s"] + row["verify_s"] + row["repair_s"]

@@ -20,7 +20,9 @@ from dcplan.groundtruth import GroundTruth
 from dcplan.models import DeepCollide
 from dcplan.planning import random_query, set_ompl_log_level, verify_path
 from dcplan.planning.certify import STRATEGIES, Certifier
-from dcplan.planning.roadmap import COLLIDES, FREE, CorrectedChecker, LazyRoadmap, edge_states, first_collision
+from dcplan.planning.checkers import first_collision
+from dcplan.planning.roadmap import COLLIDES, FREE, CorrectedChecker, LazyRoadmap
+from dcplan.planning.space import edge_states
 
 set_ompl_log_level("error")
 MODEL = {"L": 6, "width": 64, "epochs": 20, "patience": 0, "threads": 1, "seed": 0}
@@ -203,6 +205,33 @@ def test_memory_persists_and_is_bound_to_scene_model_and_resolution(demo_scene, 
     with pytest.raises(PlanningError, match="corrupt.safetensors"):
         LazyRoadmap.load(bad, demo_scene, model_id=model.identity())
     assert (rm.e_gt == COLLIDES).sum() + (rm.e_gt == FREE).sum() > 0
+    _bad_fields_are_refused(path, tmp_path, demo_scene, model.identity())
+
+
+def _bad_fields_are_refused(path, tmp_path, scene, model_id):
+    """A memory file with a NaN, infinite, wrongly typed or huge field, or duplicated edges, is refused."""
+    from safetensors import safe_open
+    from safetensors.numpy import save
+
+    with safe_open(str(path), framework="numpy") as fh:
+        header = json.loads(fh.metadata()["dcplan"])
+        arrays = {k: fh.get_tensor(k) for k in fh.keys()}  # noqa: SIM118
+    cases = [("settings", "resolution", float("nan"), "resolution"), ("settings", "hit_radius", float("inf"), "hit_radius"),
+             ("settings", "neighbors", 10**9, "neighbors"), ("settings", "grow_time", "fast", "grow_time"),
+             (None, "queries", "many", "queries")]
+    for section, key, value, message in cases:
+        h = json.loads(json.dumps(header))
+        (h[section] if section else h)[key] = value
+        bad = tmp_path / f"bad-{key}.safetensors"
+        bad.write_bytes(save(arrays, metadata={"dcplan": json.dumps(h)}))
+        with pytest.raises(PlanningError, match=message):
+            LazyRoadmap.load(bad, scene, model_id=model_id)
+    dup = dict(arrays, ea=np.r_[arrays["ea"], arrays["ea"][:1]], eb=np.r_[arrays["eb"], arrays["eb"][:1]],
+               e_prior=np.r_[arrays["e_prior"], arrays["e_prior"][:1]], e_gt=np.r_[arrays["e_gt"], arrays["e_gt"][:1]])
+    bad = tmp_path / "bad-dup.safetensors"
+    bad.write_bytes(save(dup, metadata={"dcplan": json.dumps(header)}))
+    with pytest.raises(PlanningError, match="inconsistent"):
+        LazyRoadmap.load(bad, scene, model_id=model_id)
 
 
 def test_bad_strategy_and_budgets_are_one_line_errors(demo_scene, gt, model):

@@ -31,19 +31,14 @@ from numpy.typing import NDArray
 from ..errors import PlanningError
 from ..scene import Scene
 from .presets import DEFAULT_PRESET, load_preset
-from .roadmap import CorrectedChecker, LazyRoadmap
-from .space import JointSpace
+from .roadmap import TRUST_RADIUS, CorrectedChecker, LazyRoadmap
+from .space import JointSpace, path_length
 from .verify import DEFAULT_VERIFY_FACTOR, verify_and_repair
 
 STRATEGIES = ("roadmap", "lazyprm", "repair", "groundtruth")
 DEFAULT_STRATEGY = "roadmap"
 #: Share of the time limit a learned strategy gets before the ground-truth fallback.
 LEARNED_SHARE = 0.5
-#: Ground truth answers within this distance (rad, joint space) of the start and goal while a
-#: learned checker plans (the model may wrongly call a free endpoint colliding). Measured on a
-#: 30-query pareto-0 stream: 1.0 rad 10.8 s, 2.0 rad 7.8-8.4 s, 3.0 rad 7.3-11.7 s in total.
-TRUST_RADIUS = 2.0
-
 
 def validate_strategy(name: str) -> str:
     """``name`` checked against :data:`STRATEGIES` (PlanningError naming the known ones)."""
@@ -89,8 +84,7 @@ class Certified:
 
     @property
     def length(self) -> float:
-        w = self.waypoints
-        return float(np.linalg.norm(np.diff(w, axis=0), axis=1).sum()) if len(w) > 1 else 0.0
+        return path_length(self.waypoints)
 
     def as_dict(self) -> dict[str, Any]:
         return {
@@ -159,8 +153,27 @@ class Certifier:
                 memory.prior = model if strategy == "roadmap" else None
                 self.memory = memory
             else:
-                opts = {"trust_radius": TRUST_RADIUS, "grow_time": 0.25, "seed": seed, **(roadmap_options or {})}
+                opts = {"seed": seed, **(roadmap_options or {})}
                 self.memory = LazyRoadmap(scene, self.resolution, prior=model if strategy == "roadmap" else None, **opts)
+
+    @property
+    def model_id(self) -> str | None:
+        """The identity a saved memory is bound to: the model's for ``roadmap``, None otherwise."""
+        return self.model.identity() if self.strategy == "roadmap" else None
+
+    def load_memory(self, path: Any) -> LazyRoadmap:
+        """Continue the roadmap saved in ``path`` (PlanningError naming the file if it does not fit)."""
+        if self.memory is None:
+            raise PlanningError(f"memory: strategy {self.strategy!r} keeps no memory (use roadmap or lazyprm)")
+        prior = self.model if self.strategy == "roadmap" else None
+        self.memory = LazyRoadmap.load(path, self.scene, prior=prior, model_id=self.model_id, resolution=self.resolution)
+        return self.memory
+
+    def save_memory(self, path: Any) -> None:
+        """Write the roadmap to ``path`` (atomically), bound to the scene, the model and the resolution."""
+        if self.memory is None:
+            raise PlanningError(f"memory: strategy {self.strategy!r} keeps no memory (use roadmap or lazyprm)")
+        self.memory.save(path, self.model_id)
 
     # ------------------------------------------------------------------ one query
 
@@ -232,15 +245,19 @@ class Certifier:
             return
         self._verify_repair(r.waypoints, time, seed, out, "ground truth" if exact else "learned")
 
-    def _verify_repair(self, w: NDArray[np.float64], time: float, seed: int, out: Certified, source: str) -> None:
+    def _verify_repair(self, w: NDArray[np.float64], time: float, seed: int, out: Certified, source: str,
+                       phase: str | None = None) -> None:
+        """Verify (and repair) ``w``; checks and seconds go to "verification" and "repair", or all to ``phase``."""
         n, t = self.gt.n_checked, _time.perf_counter()
         chk = verify_and_repair(self.scene, w, self.gt, self.resolution, do_repair=True,
                                 time=max(0.5, time / 4), seed=seed)
-        verified = chk.verification.states_checked
-        out.ground_truth_checks["verification"] += verified
-        out.ground_truth_checks["repair"] += self.gt.n_checked - n - verified
-        out.phase_seconds["verification"] = out.phase_seconds.get("verification", 0.0) + chk.verification.seconds
-        out.phase_seconds["repair"] = out.phase_seconds.get("repair", 0.0) + (_time.perf_counter() - t - chk.verification.seconds)
+        verified, v_seconds = chk.verification.states_checked, chk.verification.seconds
+        split = {"verification": (verified, v_seconds),
+                 "repair": (self.gt.n_checked - n - verified, _time.perf_counter() - t - v_seconds)}
+        for key, (checks, seconds) in split.items():
+            key = phase or key
+            out.ground_truth_checks[key] += checks
+            out.phase_seconds[key] = out.phase_seconds.get(key, 0.0) + seconds
         out.detail.setdefault("verification", []).append(chk.as_dict(self.planning_resolution))
         if chk.repair is not None:
             out.rounds += chk.repair.rounds
@@ -256,11 +273,7 @@ class Certifier:
         self._count(out, "fallback", n, t)
         if not r.exact:
             return
-        before = dict(out.ground_truth_checks)
-        self._verify_repair(r.waypoints, time, seed, out, "ground-truth fallback")
-        for k in ("verification", "repair"):  # the fallback's verification is the fallback's
-            out.ground_truth_checks["fallback"] += out.ground_truth_checks[k] - before[k]
-            out.ground_truth_checks[k] = before[k]
+        self._verify_repair(r.waypoints, time, seed, out, "ground-truth fallback", phase="fallback")
         if out.found and self.memory is not None:
             self.memory.add_certified_path(out.waypoints)
 

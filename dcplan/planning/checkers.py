@@ -155,6 +155,19 @@ def bisection_order(n: int) -> tuple[int, ...]:
     return tuple(order)
 
 
+def first_collision(one: Any, q: NDArray[np.float64]) -> tuple[int | None, int]:
+    """Walk an edge's states ``q`` (n, dof) in :func:`bisection_order` with a one-state checker ``one``.
+
+    Returns (row of the first colliding state, or None; states checked), stopping at the first collision.
+    """
+    checked = 0
+    for i in bisection_order(len(q)):
+        checked += 1
+        if one(q[i - 1]):
+            return i - 1, checked
+    return None, checked
+
+
 #: Motion-check schedule: batches of 1, 2, 4, ... states (see :class:`BatchedMotionValidator`).
 DOUBLING = "doubling"
 #: Motion-check schedule: the first 8 states of the discrete validator's order (end state, middle,
@@ -263,15 +276,14 @@ class BatchedMotionValidator(ob.MotionValidator):
         q = self.edge_states(s1, s2)
         self.counts.motions += 1
         if self.sequential:
-            valid = True
-            for i in bisection_order(len(q)):
-                hit = bool(self._one(q[i - 1]))
-                self.counts.motion_states += 1
-                if self.recorder is not None:
-                    self.recorder.add(q[i - 1], hit)
-                if hit:
-                    valid = False
-                    break
+            row, checked = first_collision(self._one, q)
+            self.counts.motion_states += checked
+            valid = row is None
+            if self.recorder is not None:  # the states walked: all free, but the last when it collides
+                walked = np.asarray(bisection_order(len(q))[:checked], dtype=np.intp) - 1
+                hits = np.zeros(checked, dtype=bool)
+                hits[-1] = not valid
+                self.recorder.add(q[walked], hits)
         elif self.stages and len(q) > 1:
             valid = True
             for rows in staged_rows(self.stages, len(q)):

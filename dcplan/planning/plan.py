@@ -16,7 +16,7 @@ from ..errors import ConfigurationError, PlanningError
 from ..scene import Scene
 from .checkers import DEFAULT_STAGES, CheckCounts, Recorder, install, is_exact, single_state_function
 from .presets import DEFAULT_PRESET, Preset, load_preset
-from .space import JointSpace
+from .space import JointSpace, path_length
 
 
 def set_ompl_log_level(level: str = "warn") -> None:
@@ -118,9 +118,7 @@ class PlanResult:
     @property
     def length(self) -> float:
         """Path length, radians (sum of Euclidean segment lengths)."""
-        if len(self.waypoints) < 2:
-            return 0.0
-        return float(np.linalg.norm(np.diff(self.waypoints, axis=0), axis=1).sum())
+        return path_length(self.waypoints)
 
     def to_json(self) -> dict[str, Any]:
         """A JSON-friendly dict (what ``dcplan plan -o PATH.json`` writes)."""
@@ -295,11 +293,10 @@ def _planner_graph(js: JointSpace, planner: Any) -> tuple[NDArray[np.float64], N
 
 def straight_line_collides(scene: Scene, checker: Any, a: Any, b: Any, resolution: float) -> bool:
     """Whether the straight segment a -> b has a colliding state at ``resolution`` radians."""
-    from .space import interpolate_edge, segment_count
+    from .space import edge_states
 
     a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
-    q = interpolate_edge(a, b, segment_count(a, b, resolution))
-    return bool(np.asarray(checker.check(q)).any())
+    return bool(np.asarray(checker.check(edge_states(a, b, resolution))).any())
 
 
 def random_query(

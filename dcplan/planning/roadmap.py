@@ -37,32 +37,18 @@ from numpy.typing import NDArray
 from ..errors import PlanningError
 from ..files import atomic_write_bytes
 from ..scene import Scene
-from .checkers import bisection_order, single_state_function
-from .space import interpolate_edge, segment_count
+from .checkers import first_collision, single_state_function
+from .space import edge_states
 
 UNKNOWN, FREE, COLLIDES = 0, 1, 2
 FORMAT = "dcplan-roadmap"
 VERSION = 1
 
 
-def edge_states(a: NDArray[np.float64], b: NDArray[np.float64], resolution: float) -> NDArray[np.float64]:
-    """The states (k, dof) that certify the segment a -> b at ``resolution`` (b included, a not)."""
-    return interpolate_edge(a, b, segment_count(a, b, resolution))
-
-
-def first_collision(
-    one: Any, q: NDArray[np.float64]
-) -> tuple[int | None, int]:
-    """Walk the states ``q`` (k, dof) of an edge coarse to fine with a one-state checker ``one``.
-
-    Returns (row of the first colliding state found or None, states checked).
-    """
-    checked = 0
-    for i in bisection_order(len(q)):
-        checked += 1
-        if one(q[i - 1]):
-            return i - 1, checked
-    return None, checked
+#: While a learned checker plans, ground truth answers within this distance (rad, joint space) of
+#: the start and goal (the model may wrongly call a free endpoint colliding). Measured on a
+#: 30-query pareto-0 stream: 1.0 rad 10.8 s, 2.0 rad 7.8-8.4 s, 3.0 rad 7.3-11.7 s in total.
+TRUST_RADIUS = 2.0
 
 
 class CorrectedChecker:
@@ -119,6 +105,15 @@ class CorrectedChecker:
         if len(self.hits) and self.hit_radius > 0:
             return bool(float(((self.hits - q) ** 2).sum(axis=1).min()) < self.hit_radius**2)
         return False
+
+
+def _require_number(name: str, v: Any, lo: float, hi: float = np.inf, lo_open: bool = False) -> None:
+    """PlanningError naming ``name`` unless ``v`` is a finite real number in the range (lo, hi] / [lo, hi]."""
+    ok = isinstance(v, (int, float, np.floating, np.integer)) and not isinstance(v, bool) and np.isfinite(v)
+    ok = ok and (v > lo if lo_open else v >= lo) and v <= hi
+    if not ok:
+        bound = f"{'(' if lo_open else '['}{lo:g}, {hi:g}]"
+        raise PlanningError(f"{name}: expected a finite number in {bound}, got {v!r}")
 
 
 @dataclass
@@ -199,17 +194,25 @@ class LazyRoadmap:
         prior_resolution: float | None = None,
         neighbors: int = 10,
         certified_discount: float = 0.5,
-        trust_radius: float = 1.0,
+        trust_radius: float = TRUST_RADIUS,
         hit_radius: float = 0.25,
-        grow_time: float = 0.5,
+        grow_time: float = 0.25,
         grow_samples: int = 200,
         tree_neighbors: int = 5,
         seed: int = 0,
     ) -> None:
-        if not resolution > 0:
-            raise PlanningError(f"resolution: expected a positive number of radians, got {resolution}")
-        if neighbors < 1:
-            raise PlanningError(f"neighbors: expected an integer >= 1, got {neighbors}")
+        positive = {"resolution": resolution, "grow_time": grow_time}
+        if prior_resolution is not None:
+            positive["prior_resolution"] = prior_resolution
+        for name, v in positive.items():
+            _require_number(name, v, lo=0.0, lo_open=True)
+        for name, v in (("trust_radius", trust_radius), ("hit_radius", hit_radius)):
+            _require_number(name, v, lo=0.0)
+        _require_number("certified_discount", certified_discount, lo=0.0, hi=1.0, lo_open=True)
+        for name, v, lo, hi in (("neighbors", neighbors, 1, 1000), ("grow_samples", grow_samples, 1, 100_000),
+                                ("tree_neighbors", tree_neighbors, 0, 1000), ("seed", seed, 0, 2**63 - 1)):
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not lo <= v <= hi:
+                raise PlanningError(f"{name}: expected an integer in [{lo}, {hi}], got {v!r}")
         self.scene = scene
         self.dof = scene.dof
         self.resolution = float(resolution)
@@ -233,7 +236,6 @@ class LazyRoadmap:
         self.e_gt = np.zeros(0, dtype=np.int8)
         self.hits = np.zeros((0, self.dof))
         self._edge_index: dict[tuple[int, int], int] = {}
-        self._csr: Any = None
         self.queries = 0
 
     # ------------------------------------------------------------------ graph
@@ -275,7 +277,6 @@ class LazyRoadmap:
         self.elen = np.concatenate([self.elen, np.linalg.norm(self.q[a] - self.q[b], axis=1)])
         self.e_prior = np.concatenate([self.e_prior, np.full(len(a), prior, dtype=np.int8)])
         self.e_gt = np.concatenate([self.e_gt, np.zeros(len(a), dtype=np.int8)])
-        self._csr = None
 
     def connect(self, idx: NDArray[np.int64], k: int | None = None) -> None:
         """Edges from each vertex in ``idx`` to its ``k`` nearest vertices not known to collide."""
@@ -354,13 +355,12 @@ class LazyRoadmap:
                 raise PlanningError(f"{what} configuration is in collision according to ground truth")
         self.queries += 1
         s, g = (self._endpoint_vertex(q) for q in ends)
-        self._current = (s, g)
         use_prior = self.prior is not None
         while rep.rounds < max_rounds and _time.perf_counter() - t0 < time:
             rep.rounds += 1
             path = self.shortest_path(s, g, use_prior)
             if path is None:
-                self._grow(ground_truth, ends, s, g, rep, deadline=t0 + time)
+                self._grow(ground_truth, ends, (s, g), rep, deadline=t0 + time)
                 continue
             eids = [self.edge_id(a, b) for a, b in zip(path[:-1], path[1:])]
             if use_prior and self._prior_rejects(eids, s, g, rep):
@@ -424,7 +424,6 @@ class LazyRoadmap:
                 self.v_gt[v] = COLLIDES if hit else FREE
                 if hit:
                     self.hits = np.concatenate([self.hits, self.q[v][None]])
-                    self._csr = None
                     bad = True
         return bad
 
@@ -445,7 +444,7 @@ class LazyRoadmap:
                 return True
         return False
 
-    def _grow(self, ground_truth: Any, ends: NDArray[np.float64], s: int, g: int, rep: QueryReport,
+    def _grow(self, ground_truth: Any, ends: NDArray[np.float64], ids: tuple[int, int], rep: QueryReport,
               deadline: float) -> None:
         t0 = _time.perf_counter()
         rep.grown += 1
@@ -453,10 +452,11 @@ class LazyRoadmap:
             new = self.add_vertices(self.rng.uniform(self.scene.lower, self.scene.upper, (self.grow_samples, self.dof)))
             self.connect(new)
         else:
-            self._grow_with_prior(ground_truth, ends, rep, deadline)
+            self._grow_with_prior(ground_truth, ends, ids, rep, deadline)
         rep.growth_seconds += _time.perf_counter() - t0
 
-    def _grow_with_prior(self, ground_truth: Any, ends: NDArray[np.float64], rep: QueryReport, deadline: float) -> None:
+    def _grow_with_prior(self, ground_truth: Any, ends: NDArray[np.float64], ids: tuple[int, int], rep: QueryReport,
+                         deadline: float) -> None:
         """A short RRTConnect with the corrected learned checker; its trees join the roadmap."""
         from .plan import plan
 
@@ -473,7 +473,7 @@ class LazyRoadmap:
         assert r.graph is not None
         states, edges, tree_ends = r.graph
         index = np.full(len(states), -1, dtype=np.int64)
-        s_idx, g_idx = self._current
+        s_idx, g_idx = ids
         if tree_ends[0] >= 0:
             index[tree_ends[0]] = s_idx
         if tree_ends[1] >= 0:
@@ -576,23 +576,26 @@ class LazyRoadmap:
             raise PlanningError(f"{where}: not a readable dcplan memory file ({type(exc).__name__}: {exc})") from None
         if not isinstance(header, dict) or header.get("format") != FORMAT or header.get("version") != VERSION:
             raise PlanningError(f"{where}: not a dcplan memory file (header format is not {FORMAT!r} v{VERSION})")
-        fp = (header.get("scene") or {}).get("fingerprint")
-        if fp != scene.fingerprint:
-            raise PlanningError(f"{where}: memory of scene {(header.get('scene') or {}).get('name')!r} "
-                                f"(fingerprint {fp}), expected scene {scene.name!r} ({scene.fingerprint})")
+        of = header.get("scene") if isinstance(header.get("scene"), dict) else {}
+        if of.get("fingerprint") != scene.fingerprint:
+            raise PlanningError(f"{where}: memory of scene {of.get('name')!r} (fingerprint {of.get('fingerprint')}), "
+                                f"expected scene {scene.name!r} ({scene.fingerprint})")
         if header.get("prior") != model_id:
             raise PlanningError(f"{where}: memory built with another learned prior ({header.get('prior')}), "
                                 f"this checker is {model_id}; use a new memory file for a new model")
         settings = header.get("settings")
         if not isinstance(settings, dict):
             raise PlanningError(f"{where}: field settings: expected an object")
-        if resolution is not None and not np.isclose(float(settings.get("resolution", -1)), resolution, rtol=1e-9):
-            raise PlanningError(f"{where}: certified at {settings.get('resolution')} rad, this run verifies at "
-                                f"{resolution} rad; use a new memory file")
         try:
             rm = cls(scene, prior=prior, **settings)
-        except TypeError as exc:
+        except (TypeError, PlanningError) as exc:
             raise PlanningError(f"{where}: field settings: {exc}") from None
+        if resolution is not None and not np.isclose(rm.resolution, resolution, rtol=1e-9):
+            raise PlanningError(f"{where}: certified at {rm.resolution} rad, this run verifies at "
+                                f"{resolution} rad; use a new memory file")
+        queries = header.get("queries", 0)
+        if isinstance(queries, bool) or not isinstance(queries, int) or queries < 0:
+            raise PlanningError(f"{where}: field queries: expected an integer >= 0, got {queries!r}")
         need = {"q": 2, "v_gt": 1, "ea": 1, "eb": 1, "e_prior": 1, "e_gt": 1, "hits": 2}
         for k, nd in need.items():
             if k not in arrays or arrays[k].ndim != nd:
@@ -603,8 +606,9 @@ class LazyRoadmap:
               and all(len(arrays[k]) == m for k in ("eb", "e_prior", "e_gt"))
               and np.isfinite(q).all() and np.isfinite(hits).all())
         ea, eb = arrays["ea"].astype(np.int64), arrays["eb"].astype(np.int64)
-        if ok and m:
-            ok = bool(ea.min() >= 0 and eb.min() >= 0 and ea.max() < n and eb.max() < n)
+        if ok and m:  # edges stored once, as (i, j) with 0 <= i < j < n
+            ok = bool(ea.min() >= 0 and eb.max() < n and (ea < eb).all()
+                      and len(np.unique(ea * n + eb)) == m)
         states = [arrays[k] for k in ("v_gt", "e_prior", "e_gt")]
         ok = ok and all(s.size == 0 or (s.min() >= UNKNOWN and s.max() <= COLLIDES) for s in states)
         if not ok:
@@ -614,5 +618,5 @@ class LazyRoadmap:
         rm.ea, rm.eb = ea, eb
         rm.elen = np.linalg.norm(q[ea] - q[eb], axis=1) if m else np.zeros(0)
         rm._edge_index = {(int(a), int(b)): i for i, (a, b) in enumerate(zip(ea, eb))}
-        rm.queries = int(header.get("queries") or 0)
+        rm.queries = queries
         return rm

@@ -97,3 +97,15 @@ def _fractions(n: int) -> NDArray[np.float64]:
 def interpolate_edge(a: NDArray[np.float64], b: NDArray[np.float64], n: int) -> NDArray[np.float64]:
     """States a + (b - a) i / n for i = 1..n (n >= 1), shape (n, dof): what a discrete check visits."""
     return a + (b - a) * _fractions(max(int(n), 1))
+
+
+def edge_states(a: NDArray[np.float64], b: NDArray[np.float64], resolution: float) -> NDArray[np.float64]:
+    """The states (k, dof) a discrete check of segment a -> b visits at ``resolution`` radians:
+    a + (b - a) i / k, i = 1..k, k = ceil(|b - a| / resolution) (b included, a not)."""
+    return interpolate_edge(a, b, segment_count(a, b, resolution))
+
+
+def path_length(waypoints: NDArray[np.float64]) -> float:
+    """Length of a path (n, dof), radians: the sum of its Euclidean segment lengths (0 if n < 2)."""
+    w = np.asarray(waypoints, dtype=np.float64)
+    return float(np.linalg.norm(np.diff(w, axis=0), axis=1).sum()) if len(w) > 1 else 0.0

@@ -18,7 +18,7 @@ from numpy.typing import NDArray
 
 from ..errors import PlanningError
 from ..scene import Scene
-from .space import JointSpace, interpolate_edge, segment_count
+from .space import JointSpace, edge_states
 
 #: Verification resolution as a fraction of the planning resolution.
 DEFAULT_VERIFY_FACTOR = 0.25
@@ -34,7 +34,7 @@ def densify(waypoints: NDArray[np.float64], resolution: float) -> tuple[NDArray[
     parts = [w[:1]]
     seg = [np.full(1, -1)]
     for i in range(len(w) - 1):
-        q = interpolate_edge(w[i], w[i + 1], segment_count(w[i], w[i + 1], resolution))
+        q = edge_states(w[i], w[i + 1], resolution)
         parts.append(q)
         seg.append(np.full(len(q), i))
     return np.concatenate(parts), np.concatenate(seg).astype(np.intp)
