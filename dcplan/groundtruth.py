@@ -74,12 +74,13 @@ class GroundTruth:
                 return True
         return False
 
-    def colliding_links(self, q: NDArray[np.float64]) -> set[tuple[int, int]]:
-        """Arm links in a counted contact at one configuration ``q`` (dof,) radians.
+    def colliding_pairs(self, q: NDArray[np.float64]) -> set[tuple[tuple[int, int], tuple[int, int] | None]]:
+        """Counted contacts at one configuration ``q`` (dof,) radians, as pairs of arm links.
 
-        Returns a set of ``(arm, link)``: arm in scene order, link a URDF link index along the
-        chain (0 = the base ``link_0``, i = PyBullet link i - 1). Empty exactly when
-        :meth:`check` says free. Used by the viewer to colour the links that collide.
+        Each pair is ``((arm, link), other)``: arm in scene order, link a URDF link index along
+        the chain (0 = the base ``link_0``, i = PyBullet link i - 1); ``other`` is the second arm
+        link, or None for an obstacle or the floor. Empty exactly when :meth:`check` says free.
+        Not counted in ``n_checked`` (callers ask about states they have just checked).
         """
         import pybullet as p
 
@@ -87,13 +88,42 @@ class GroundTruth:
         w.set_configuration(np.asarray(q, dtype=np.float64).reshape(self.scene.dof))
         p.performCollisionDetection(physicsClientId=w.client)
         arm_of = {body: i for i, body in enumerate(w.arms)}
-        hits: set[tuple[int, int]] = set()
+        pairs: set[tuple[tuple[int, int], tuple[int, int] | None]] = set()
         for c in p.getContactPoints(physicsClientId=w.client):
             if c[8] < 0.0 and self._counts(c[1], c[3], c[2], c[4]):
-                for body, link in ((c[1], c[3]), (c[2], c[4])):
-                    if body in arm_of:
-                        hits.add((arm_of[body], link - BASE))
-        return hits
+                ends = sorted((arm_of[b], link - BASE) for b, link in ((c[1], c[3]), (c[2], c[4])) if b in arm_of)
+                pairs.add((ends[0], ends[1] if len(ends) > 1 else None))
+        return pairs
+
+    def colliding_links(self, q: NDArray[np.float64]) -> set[tuple[int, int]]:
+        """Arm links ``(arm, link)`` in a counted contact at ``q`` (see :meth:`colliding_pairs`).
+
+        Empty exactly when :meth:`check` says free. Used by the viewer to colour the links that collide.
+        """
+        return {end for pair in self.colliding_pairs(q) for end in pair if end is not None}
+
+    def collision_masks(self, q: NDArray[np.float64]) -> NDArray[np.bool_]:
+        """For each counted contact at ``q`` (dof,), the joints that place its links: (P, dof) bool.
+
+        A link ``i`` of an arm is placed by that arm's first ``i`` joints (0 for the base), so any
+        configuration that agrees with ``q`` on a row's joints puts the pair's links where they
+        collide at ``q``. Rows with no joint (two static bases) are left out. Counted and timed
+        as one check.
+        """
+        t0 = time.perf_counter()
+        k = len(self.world.joints)
+        rows = []
+        for pair in self.colliding_pairs(q):
+            m = np.zeros(self.scene.dof, dtype=bool)
+            for end in pair:
+                if end is not None:
+                    arm, link = end
+                    m[arm * k : arm * k + min(link, k)] = True
+            if m.any():
+                rows.append(m)
+        self.n_checked += 1
+        self.seconds += time.perf_counter() - t0
+        return np.array(rows, dtype=bool).reshape(-1, self.scene.dof)
 
     def _counts(self, body_a: int, link_a: int, body_b: int, link_b: int) -> bool:
         """Whether a contact between (body, link) pairs counts under the scene's rules."""

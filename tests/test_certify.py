@@ -21,8 +21,10 @@ from dcplan.models import DeepCollide
 from dcplan.planning import random_query, set_ompl_log_level, verify_path
 from dcplan.planning.certify import STRATEGIES, Certifier
 from dcplan.planning.checkers import first_collision
+from dcplan.planning.corrections import Corrections
 from dcplan.planning.roadmap import COLLIDES, FREE, CorrectedChecker, LazyRoadmap
 from dcplan.planning.space import edge_states
+from dcplan.scene import load_scene
 
 set_ompl_log_level("error")
 MODEL = {"L": 6, "width": 64, "epochs": 20, "patience": 0, "threads": 1, "seed": 0}
@@ -54,12 +56,12 @@ def queries(demo_scene, gt):
     return [random_query(demo_scene, rng, gt) for _ in range(4)]
 
 
-def _run(scene, gt, model, strategy, queries, time=4.0, memory=True):
-    cert = Certifier(scene, gt, model, strategy=strategy, seed=1)
+def _run(scene, gt, model, strategy, queries, time=4.0, memory=True, options=None):
+    cert = Certifier(scene, gt, model, strategy=strategy, seed=1, roadmap_options=options)
     out = []
     for k, (s, g) in enumerate(queries):
         if not memory:
-            cert = Certifier(scene, gt, model, strategy=strategy, seed=k)
+            cert = Certifier(scene, gt, model, strategy=strategy, seed=k, roadmap_options=options)
         out.append(cert.query(s, g, time=time, seed=k))
     return out
 
@@ -125,13 +127,16 @@ def learned_did_the_work(results, reference) -> bool:
 @pytest.mark.slow
 def test_roadmap_does_the_work_and_useless_priors_do_not(cluttered):
     scene, gt, model, queries = cluttered
-    reference = _run(scene, gt, AlwaysFree(), "roadmap", queries, time=6.0, memory=False)
-    learned = _run(scene, gt, model, "roadmap", queries, time=6.0, memory=False)
+    # growth is not cut short, so what is compared is the loop's work, not the fallback policy
+    opts = {"max_growths": 100}
+    reference = _run(scene, gt, AlwaysFree(), "roadmap", queries, time=6.0, memory=False, options=opts)
+    learned = _run(scene, gt, model, "roadmap", queries, time=6.0, memory=False, options=opts)
     assert learned_did_the_work(learned, reference), [r.as_dict() for r in learned]
     assert sum(r.detail["roadmap"]["edges_rejected_by_prior"] for r in learned) > 0
     # negative controls: the same assertion with priors that know nothing
     assert not learned_did_the_work(reference, reference)
-    assert not learned_did_the_work(_run(scene, gt, RandomPrior(), "roadmap", queries, time=6.0, memory=False), reference)
+    assert not learned_did_the_work(_run(scene, gt, RandomPrior(), "roadmap", queries, time=6.0, memory=False,
+                                             options=opts), reference)
 
 
 @pytest.mark.slow
@@ -154,7 +159,9 @@ def test_corrected_checker_routes_answers(demo_scene, gt, model):
     rng = np.random.default_rng(0)
     anchor = rng.uniform(demo_scene.lower, demo_scene.upper)
     hit = rng.uniform(demo_scene.lower, demo_scene.upper)
-    c = CorrectedChecker(AlwaysFree(), gt, anchor[None], hit[None], trust_radius=0.5, hit_radius=0.3)
+    corrections = Corrections(demo_scene.dof, 0.3)
+    corrections.add(hit, np.zeros((0, demo_scene.dof), dtype=bool))  # no pair named: a ball over every joint
+    c = CorrectedChecker(AlwaysFree(), gt, anchor[None], corrections, trust_radius=0.5)
     near_anchor = anchor + 0.01
     assert c.collides_one(near_anchor) == bool(gt.check(near_anchor[None])[0])
     assert c.ground_truth_checks == 1
@@ -162,6 +169,38 @@ def test_corrected_checker_routes_answers(demo_scene, gt, model):
     far = np.where(anchor > 0, anchor - 2.0, anchor + 2.0)
     assert not c.collides_one(far)  # elsewhere: the (always-free) model
     assert c.check(np.stack([near_anchor, hit, far])).tolist() == [bool(gt.check(near_anchor[None])[0]), True, False]
+
+
+def test_corrections_generalise_along_the_joints_of_the_colliding_links():
+    """A collision of one arm's link with an obstacle stays a collision whatever the other arms do."""
+    scene = load_scene("paper/pareto-0")
+    truth = GroundTruth(scene)
+    rng = np.random.default_rng(3)
+    q = rng.uniform(scene.lower, scene.upper, (400, scene.dof))
+    masks = None
+    for x in q[truth.check(q)]:
+        m = truth.collision_masks(x)
+        pairs = truth.colliding_pairs(x)
+        if len(pairs) == 1 and next(iter(pairs))[1] is None and m.sum() <= 5:  # one link against an obstacle
+            masks = m
+            break
+    assert masks is not None and masks.shape == (1, scene.dof)
+    arm_joints = np.flatnonzero(masks[0])
+    assert arm_joints.max() - arm_joints.min() < 7  # the joints of one arm, from its first joint on
+    c = Corrections(scene.dof, 0.2)
+    c.add(x, masks)
+    others = np.repeat(x[None], 50, axis=0)
+    free_joints = ~masks[0]
+    others[:, free_joints] = rng.uniform(scene.lower[free_joints], scene.upper[free_joints], (50, free_joints.sum()))
+    assert c.near(others).all() and all(c.near_one(o) for o in others)
+    assert truth.check(others).all()  # ground truth agrees: the link is still inside the obstacle
+    moved = x.copy()
+    moved[arm_joints[0]] += 0.5  # the masked joints moved beyond the radius
+    assert not c.near(moved[None])[0] and not c.near_one(moved)
+    c.add(x, np.ones((2, scene.dof), dtype=bool))  # masks that contain a smaller one add nothing new
+    assert len(c) == 2 and c.mask[1].all()
+    assert not Corrections(scene.dof, 0.0).near(x[None])[0]  # radius 0: no corrections at all
+    truth.close()
 
 
 def test_first_collision_walks_coarse_to_fine(demo_scene, gt):

@@ -232,8 +232,7 @@ class Certifier:
         if exact:
             checker: Any = self.gt
         else:
-            checker = CorrectedChecker(self.model, self.gt, np.stack([s, g]), np.zeros((0, self.scene.dof)),
-                                       TRUST_RADIUS, 0.0)
+            checker = CorrectedChecker(self.model, self.gt, np.stack([s, g]), None, TRUST_RADIUS)
         n, t = self.gt.n_checked, _time.perf_counter()
         budget = time if exact or not self.fallback else time * LEARNED_SHARE
         r = plan(self.scene, checker, s, g, preset=self.preset, time=budget, seed=seed, stop_on_first=True,

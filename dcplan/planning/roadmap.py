@@ -38,17 +38,20 @@ from ..errors import PlanningError
 from ..files import atomic_write_bytes
 from ..scene import Scene
 from .checkers import first_collision, single_state_function
+from .corrections import Corrections
 from .space import edge_states
 
 UNKNOWN, FREE, COLLIDES = 0, 1, 2
 FORMAT = "dcplan-roadmap"
-VERSION = 1
+VERSION = 2
 
 
 #: While a learned checker plans, ground truth answers within this distance (rad, joint space) of
 #: the start and goal (the model may wrongly call a free endpoint colliding). Measured on a
 #: 30-query pareto-0 stream: 1.0 rad 10.8 s, 2.0 rad 7.8-8.4 s, 3.0 rad 7.3-11.7 s in total.
 TRUST_RADIUS = 2.0
+#: Growth steps one query may take before it gives up (the caller then plans with ground truth).
+MAX_GROWTHS = 4
 
 
 class CorrectedChecker:
@@ -56,7 +59,9 @@ class CorrectedChecker:
 
     - within ``trust_radius`` rad of an ``anchor`` (the query's start and goal, free by the user's
       word and ground truth's) ground truth answers;
-    - within ``hit_radius`` rad of a state ground truth found colliding, the answer is collision;
+    - near a known collision (:class:`~dcplan.planning.corrections.Corrections`: ground truth's
+      colliding states, generalised along the joints that place the colliding links) the answer
+      is collision;
     - elsewhere the model answers.
     """
 
@@ -65,34 +70,33 @@ class CorrectedChecker:
         model: Any,
         ground_truth: Any,
         anchors: NDArray[np.float64],
-        hits: NDArray[np.float64],
+        corrections: Corrections | None,
         trust_radius: float,
-        hit_radius: float,
     ) -> None:
         self.model, self.ground_truth = model, ground_truth
         self.anchors = np.asarray(anchors, dtype=np.float64).reshape(-1, np.shape(anchors)[-1])
-        self.hits = np.asarray(hits, dtype=np.float64).reshape(-1, self.anchors.shape[1])
-        self.trust_radius, self.hit_radius = float(trust_radius), float(hit_radius)
+        self.corrections = corrections if corrections is not None else Corrections(self.anchors.shape[1], 0.0)
+        self.trust_radius = float(trust_radius)
         self._model_one = single_state_function(model)
         self._gt_one = single_state_function(ground_truth)
         self.ground_truth_checks = 0
 
-    def _near(self, q: NDArray[np.float64], pts: NDArray[np.float64], r: float) -> NDArray[np.bool_]:
-        if len(pts) == 0 or r <= 0:
+    def _trusted(self, q: NDArray[np.float64]) -> NDArray[np.bool_]:
+        if len(self.anchors) == 0 or self.trust_radius <= 0:
             return np.zeros(len(q), dtype=bool)
-        d2 = ((q[:, None, :] - pts[None, :, :]) ** 2).sum(axis=2)
-        return d2.min(axis=1) < r * r
+        d2 = ((q[:, None, :] - self.anchors[None, :, :]) ** 2).sum(axis=2)
+        return d2.min(axis=1) < self.trust_radius**2
 
     def check(self, q: NDArray[np.float64]) -> NDArray[np.bool_]:
         q = np.asarray(q, dtype=np.float64).reshape(-1, self.anchors.shape[1])
-        trusted = self._near(q, self.anchors, self.trust_radius)
+        trusted = self._trusted(q)
         out = np.zeros(len(q), dtype=bool)
         if trusted.any():
             out[trusted] = np.asarray(self.ground_truth.check(q[trusted]), dtype=bool)
             self.ground_truth_checks += int(trusted.sum())
         rest = ~trusted
         if rest.any():
-            out[rest] = np.asarray(self.model.check(q[rest]), dtype=bool) | self._near(q[rest], self.hits, self.hit_radius)
+            out[rest] = np.asarray(self.model.check(q[rest]), dtype=bool) | self.corrections.near(q[rest])
         return out
 
     def collides_one(self, q: NDArray[np.float64]) -> bool:
@@ -100,11 +104,7 @@ class CorrectedChecker:
             if float(((self.anchors - q) ** 2).sum(axis=1).min()) < self.trust_radius**2:
                 self.ground_truth_checks += 1
                 return bool(self._gt_one(q))
-        if self._model_one(q):
-            return True
-        if len(self.hits) and self.hit_radius > 0:
-            return bool(float(((self.hits - q) ** 2).sum(axis=1).min()) < self.hit_radius**2)
-        return False
+        return bool(self._model_one(q)) or self.corrections.near_one(q)
 
 
 def _require_number(name: str, v: Any, lo: float, hi: float = np.inf, lo_open: bool = False) -> None:
@@ -181,8 +181,9 @@ class LazyRoadmap:
         certified_discount: weight factor of certified edges in the search (< 1 prefers reuse).
         trust_radius: while growing, ground truth answers within this distance (rad) of the start
             and goal (the model may wrongly call a user's free endpoint colliding).
-        hit_radius: while growing, states within this distance (rad) of a state ground truth found
-            colliding count as colliding.
+        hit_radius: radius (rad) of the corrections: a state this close to a colliding state ground
+            truth found, over the joints that place the colliding links, counts as colliding for
+            the prior and while growing.
         seed: seeds the roadmap's own sampling.
     """
 
@@ -199,6 +200,7 @@ class LazyRoadmap:
         grow_time: float = 0.25,
         grow_samples: int = 200,
         tree_neighbors: int = 5,
+        max_growths: int = MAX_GROWTHS,
         seed: int = 0,
     ) -> None:
         positive = {"resolution": resolution, "grow_time": grow_time}
@@ -210,7 +212,8 @@ class LazyRoadmap:
             _require_number(name, v, lo=0.0)
         _require_number("certified_discount", certified_discount, lo=0.0, hi=1.0, lo_open=True)
         for name, v, lo, hi in (("neighbors", neighbors, 1, 1000), ("grow_samples", grow_samples, 1, 100_000),
-                                ("tree_neighbors", tree_neighbors, 0, 1000), ("seed", seed, 0, 2**63 - 1)):
+                                ("tree_neighbors", tree_neighbors, 0, 1000), ("max_growths", max_growths, 1, 10**6),
+                                ("seed", seed, 0, 2**63 - 1)):
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not lo <= v <= hi:
                 raise PlanningError(f"{name}: expected an integer in [{lo}, {hi}], got {v!r}")
         self.scene = scene
@@ -225,6 +228,7 @@ class LazyRoadmap:
         self.grow_time = float(grow_time)
         self.grow_samples = int(grow_samples)
         self.tree_neighbors = int(tree_neighbors)
+        self.max_growths = int(max_growths)
         self.rng = np.random.default_rng(seed)
         self._seed = int(seed)
         self.q = np.zeros((0, self.dof))
@@ -234,7 +238,8 @@ class LazyRoadmap:
         self.elen = np.zeros(0)
         self.e_prior = np.zeros(0, dtype=np.int8)
         self.e_gt = np.zeros(0, dtype=np.int8)
-        self.hits = np.zeros((0, self.dof))
+        self.e_prior_at = np.zeros(0, dtype=np.int64)  # corrections counted when the prior judged the edge
+        self.corrections = Corrections(self.dof, self.hit_radius)
         self._edge_index: dict[tuple[int, int], int] = {}
         self.queries = 0
 
@@ -277,6 +282,7 @@ class LazyRoadmap:
         self.elen = np.concatenate([self.elen, np.linalg.norm(self.q[a] - self.q[b], axis=1)])
         self.e_prior = np.concatenate([self.e_prior, np.full(len(a), prior, dtype=np.int8)])
         self.e_gt = np.concatenate([self.e_gt, np.zeros(len(a), dtype=np.int8)])
+        self.e_prior_at = np.concatenate([self.e_prior_at, np.zeros(len(a), dtype=np.int64)])
 
     def connect(self, idx: NDArray[np.int64], k: int | None = None) -> None:
         """Edges from each vertex in ``idx`` to its ``k`` nearest vertices not known to collide."""
@@ -347,7 +353,7 @@ class LazyRoadmap:
         t0 = _time.perf_counter()
         gt_one = single_state_function(ground_truth)
         rep = QueryReport(found=False, waypoints=np.zeros((0, self.dof)),
-                          ground_truth_checks={"endpoints": 0, "vertices": 0, "edges": 0, "growth": 0})
+                          ground_truth_checks={"endpoints": 0, "vertices": 0, "edges": 0, "corrections": 0, "growth": 0})
         ends = np.stack([np.asarray(start, dtype=np.float64), np.asarray(goal, dtype=np.float64)])
         for what, q in zip(("start", "goal"), ends):
             rep.ground_truth_checks["endpoints"] += 1
@@ -360,15 +366,17 @@ class LazyRoadmap:
             rep.rounds += 1
             path = self.shortest_path(s, g, use_prior)
             if path is None:
+                if rep.grown >= self.max_growths:
+                    break  # the roadmap does not reach this query: the caller's fallback plans it
                 self._grow(ground_truth, ends, (s, g), rep, deadline=t0 + time)
                 continue
             eids = [self.edge_id(a, b) for a, b in zip(path[:-1], path[1:])]
             if use_prior and self._prior_rejects(eids, s, g, rep):
                 continue
-            if self._vertices_collide(path, gt_one, rep):
+            if self._vertices_collide(path, ground_truth, gt_one, rep):
                 continue
             before = {e for e in eids if self.e_gt[e] == FREE}
-            if self._edges_collide(eids, gt_one, rep):
+            if self._edges_collide(eids, ground_truth, gt_one, rep):
                 continue
             rep.reused_edges = len(before)
             rep.found = True
@@ -391,8 +399,13 @@ class LazyRoadmap:
         return int(v[0])
 
     def _prior_rejects(self, eids: list[int], s: int, g: int, rep: QueryReport) -> bool:
-        """Check the path's unchecked edges with the prior; mark and report whether any collides."""
-        todo = [e for e in eids if self.e_prior[e] == UNKNOWN and self.e_gt[e] == UNKNOWN]
+        """Check the path's edges ground truth has not seen with the prior; report whether any collides.
+
+        The prior is the model and the corrections: an edge the model has judged before is only
+        re-checked against the corrections found since.
+        """
+        todo = [e for e in eids if self.e_gt[e] == UNKNOWN and (
+            self.e_prior[e] == UNKNOWN or (self.e_prior[e] == FREE and self.e_prior_at[e] < len(self.corrections)))]
         if not todo:
             return False
         ends = self.q[[s, g]]
@@ -404,18 +417,29 @@ class LazyRoadmap:
                 q = q[d2 >= self.trust_radius**2]
             parts.append(q)
             owner.append(np.full(len(q), e))
-        q = np.concatenate(parts)
-        bad_edges: set[int] = set()
+        q, owner_of = np.concatenate(parts), np.concatenate(owner)
+        hits = np.zeros(len(q), dtype=bool)
         if len(q):
-            hits = np.asarray(self.prior.check(q), dtype=bool)
-            rep.model_states += len(q)
-            bad_edges = {int(e) for e in np.concatenate(owner)[hits]}
+            new = self.e_prior[owner_of] == UNKNOWN
+            if new.any():
+                hits[new] = np.asarray(self.prior.check(q[new]), dtype=bool)
+                rep.model_states += int(new.sum())
+            since = 0 if new.any() else int(min(self.e_prior_at[e] for e in todo))
+            hits |= self.corrections.near(q, since=since)
+        bad_edges = {int(e) for e in owner_of[hits]}
         for e in todo:
             self.e_prior[e] = COLLIDES if e in bad_edges else FREE
+            self.e_prior_at[e] = len(self.corrections)
         rep.edges_rejected_by_prior += len(bad_edges)
         return bool(bad_edges)
 
-    def _vertices_collide(self, path: list[int], gt_one: Any, rep: QueryReport) -> bool:
+    def _learn(self, ground_truth: Any, x: NDArray[np.float64], rep: QueryReport) -> None:
+        """A state ground truth found colliding becomes a correction (naming its pairs costs a check)."""
+        if hasattr(ground_truth, "collision_masks"):
+            rep.ground_truth_checks["corrections"] += 1
+        self.corrections.learn(ground_truth, x)
+
+    def _vertices_collide(self, path: list[int], ground_truth: Any, gt_one: Any, rep: QueryReport) -> bool:
         bad = False
         for v in path:
             if self.v_gt[v] == UNKNOWN:
@@ -423,11 +447,11 @@ class LazyRoadmap:
                 hit = bool(gt_one(self.q[v]))
                 self.v_gt[v] = COLLIDES if hit else FREE
                 if hit:
-                    self.hits = np.concatenate([self.hits, self.q[v][None]])
+                    self._learn(ground_truth, self.q[v], rep)
                     bad = True
         return bad
 
-    def _edges_collide(self, eids: list[int], gt_one: Any, rep: QueryReport) -> bool:
+    def _edges_collide(self, eids: list[int], ground_truth: Any, gt_one: Any, rep: QueryReport) -> bool:
         for e in eids:
             if self.e_gt[e] != UNKNOWN:
                 continue
@@ -439,7 +463,7 @@ class LazyRoadmap:
                 rep.edges_certified += 1
             else:
                 self.e_gt[e] = COLLIDES
-                self.hits = np.concatenate([self.hits, q[row][None]])
+                self._learn(ground_truth, q[row], rep)
                 rep.edges_rejected_by_ground_truth += 1
                 return True
         return False
@@ -460,7 +484,7 @@ class LazyRoadmap:
         """A short RRTConnect with the corrected learned checker; its trees join the roadmap."""
         from .plan import plan
 
-        checker = CorrectedChecker(self.prior, ground_truth, ends, self.hits, self.trust_radius, self.hit_radius)
+        checker = CorrectedChecker(self.prior, ground_truth, ends, self.corrections, self.trust_radius)
         budget = max(0.01, min(self.grow_time, deadline - _time.perf_counter()))
         seed = int(self.rng.integers(1 << 30))
         try:
@@ -503,7 +527,7 @@ class LazyRoadmap:
             "edges_certified": int((self.e_gt == FREE).sum()),
             "edges_colliding": int((self.e_gt == COLLIDES).sum()),
             "edges_prior_colliding": int((self.e_prior == COLLIDES).sum()),
-            "hits": len(self.hits),
+            "corrections": len(self.corrections),
             "queries": self.queries,
         }
 
@@ -519,6 +543,7 @@ class LazyRoadmap:
             "grow_time": self.grow_time,
             "grow_samples": self.grow_samples,
             "tree_neighbors": self.tree_neighbors,
+            "max_growths": self.max_growths,
             "seed": self._seed,
         }
 
@@ -549,7 +574,8 @@ class LazyRoadmap:
         }
         tensors = {
             "q": np.ascontiguousarray(self.q), "v_gt": self.v_gt, "ea": self.ea, "eb": self.eb,
-            "e_prior": self.e_prior, "e_gt": self.e_gt, "hits": np.ascontiguousarray(self.hits),
+            "e_prior": self.e_prior, "e_gt": self.e_gt,
+            "hits": np.ascontiguousarray(self.corrections.q), "hit_masks": self.corrections.mask.astype(np.uint8),
         }
         atomic_write_bytes(path, st_save(tensors, metadata={"dcplan": json.dumps(header)}))
 
@@ -596,13 +622,16 @@ class LazyRoadmap:
         queries = header.get("queries", 0)
         if isinstance(queries, bool) or not isinstance(queries, int) or queries < 0:
             raise PlanningError(f"{where}: field queries: expected an integer >= 0, got {queries!r}")
-        need = {"q": 2, "v_gt": 1, "ea": 1, "eb": 1, "e_prior": 1, "e_gt": 1, "hits": 2}
+        need = {"q": 2, "v_gt": 1, "ea": 1, "eb": 1, "e_prior": 1, "e_gt": 1, "hits": 2, "hit_masks": 2}
         for k, nd in need.items():
             if k not in arrays or arrays[k].ndim != nd:
                 raise PlanningError(f"{where}: tensor {k!r} missing or of the wrong rank")
         q, hits = arrays["q"].astype(np.float64), arrays["hits"].astype(np.float64)
         n, m = len(q), len(arrays["ea"])
-        ok = (q.shape[1] == scene.dof and hits.shape[1] == scene.dof and len(arrays["v_gt"]) == n
+        hit_masks = arrays["hit_masks"]
+        ok = (q.shape[1] == scene.dof and hits.shape[1] == scene.dof and hit_masks.shape == hits.shape
+              and (hit_masks.size == 0 or int(hit_masks.min()) >= 0 and int(hit_masks.max()) <= 1)
+              and len(arrays["v_gt"]) == n
               and all(len(arrays[k]) == m for k in ("eb", "e_prior", "e_gt"))
               and np.isfinite(q).all() and np.isfinite(hits).all())
         ea, eb = arrays["ea"].astype(np.int64), arrays["eb"].astype(np.int64)
@@ -613,9 +642,11 @@ class LazyRoadmap:
         ok = ok and all(s.size == 0 or (s.min() >= UNKNOWN and s.max() <= COLLIDES) for s in states)
         if not ok:
             raise PlanningError(f"{where}: inconsistent memory tensors (shapes, indices or values)")
-        rm.q, rm.hits = q, hits
+        rm.q = q
+        rm.corrections.extend(hits, hit_masks.astype(bool))
         rm.v_gt, rm.e_prior, rm.e_gt = (s.astype(np.int8) for s in states)
         rm.ea, rm.eb = ea, eb
+        rm.e_prior_at = np.zeros(m, dtype=np.int64)  # judged before any correction: re-checked once
         rm.elen = np.linalg.norm(q[ea] - q[eb], axis=1) if m else np.zeros(0)
         rm._edge_index = {(int(a), int(b)): i for i, (a, b) in enumerate(zip(ea, eb))}
         rm.queries = queries
