@@ -46,6 +46,8 @@ from dcplan.planning.certify import Certifier
 from dcplan.scene import load_scene
 
 METHODS = ("groundtruth", "roadmap", "lazyprm")
+#: The ablation (``--ablate-corrections``): the learned roadmap without ground truth's corrections.
+UNCORRECTED = "roadmap-uncorrected"
 QUICK = {"scenes": "demo", "queries": 6, "time": 4.0, "lazyprm_time": 2.0, "train": 4000}
 QUICK_MODEL = {"L": 6, "width": 64, "epochs": 15, "patience": 0, "threads": 1}
 
@@ -62,8 +64,11 @@ def run_scene(name: str, args: argparse.Namespace, model_settings: dict) -> tupl
     queries = [random_query(scene, rng, gt) for _ in range(args.queries)]
     fresh = GroundTruth(scene)  # the independent re-check
     rows: list[dict] = []
-    for method in METHODS:
-        cert = Certifier(scene, gt, model if method == "roadmap" else None, strategy=method, seed=args.seed)
+    for method in methods(args):
+        strategy = "roadmap" if method == UNCORRECTED else method
+        options = {"hit_radius": 0.0} if method == UNCORRECTED else None
+        cert = Certifier(scene, gt, model if strategy == "roadmap" else None, strategy=strategy, seed=args.seed,
+                         roadmap_options=options)
         limit = args.lazyprm_time if method == "lazyprm" else args.time
         for k, (s, g) in enumerate(queries):
             r = cert.query(s, g, time=limit, seed=args.seed + k)
@@ -78,6 +83,8 @@ def run_scene(name: str, args: argparse.Namespace, model_settings: dict) -> tupl
                 "recheck_half_valid": half, "rounds": r.rounds,
                 "edges_rejected_by_prior": r.detail.get("roadmap", {}).get("edges_rejected_by_prior", 0),
                 "edges_rejected_by_gt": r.detail.get("roadmap", {}).get("edges_rejected_by_ground_truth", 0),
+                "edges_certified": r.detail.get("roadmap", {}).get("edges_certified", 0),
+                "growths": r.detail.get("roadmap", {}).get("grown", 0),
             })
         if cert.memory is not None:
             prep[f"{method}_memory"] = cert.memory.stats()
@@ -88,18 +95,25 @@ def run_scene(name: str, args: argparse.Namespace, model_settings: dict) -> tupl
     return rows, prep
 
 
+def methods(args: argparse.Namespace) -> tuple[str, ...]:
+    return (*METHODS, UNCORRECTED) if args.ablate_corrections else METHODS
+
+
 def aggregate(rows: list[dict]) -> dict:
     out: dict = {}
-    for m in METHODS:
+    solved = {(r["scene"], r["query"]) for r in rows if r["found"]}  # certified by some method
+    for m in dict.fromkeys(r["method"] for r in rows):
         rs = [r for r in rows if r["method"] == m]
-        if not rs:
-            continue
         found = [r for r in rs if r["found"]]
         last = rs[-10:]
+        judged = sum(r["edges_rejected_by_gt"] + r["edges_certified"] for r in rs)
         out[m] = {
             "queries": len(rs), "certified": len(found),
             "learned_share": float(np.mean([r["source"] == "learned" for r in found])) if found else math.nan,
             "total_seconds": float(sum(r["seconds"] for r in rs)),
+            "solvable_queries": sum((r["scene"], r["query"]) in solved for r in rs),
+            "solvable_seconds": float(sum(r["seconds"] for r in rs if (r["scene"], r["query"]) in solved)),
+            "edges_false_free": (sum(r["edges_rejected_by_gt"] for r in rs) / judged) if judged else math.nan,
             "median_seconds": float(np.median([r["seconds"] for r in rs])),
             "gt_checks_per_query": float(np.mean([r["gt_checks"] for r in rs])),
             "gt_checks_per_query_last10": float(np.mean([r["gt_checks"] for r in last])),
@@ -120,7 +134,7 @@ def _plot(path: Path, rows: list[dict], scenes: list[str]) -> None:
 
     fig, axes = plt.subplots(2, len(scenes), figsize=(4.2 * len(scenes), 6.4), squeeze=False)
     for j, name in enumerate(scenes):
-        for m in METHODS:
+        for m in dict.fromkeys(r["method"] for r in rows):
             rs = [r for r in rows if r["scene"] == name and r["method"] == m]
             if not rs:
                 continue
@@ -145,6 +159,8 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--lazyprm-time", type=float, default=5.0, help="seconds per query for the prior-free roadmap")
     ap.add_argument("--train", type=int, default=30000, help="uniform training samples of the model")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--ablate-corrections", action="store_true",
+                    help=f"also run {UNCORRECTED}: the learned roadmap without ground truth's corrections")
     ap.add_argument("--quick", action="store_true", help=f"a smoke run: {QUICK}, a small model {QUICK_MODEL}")
     ap.add_argument("--out", type=Path, default=Path("results/query_stream"))
     args = ap.parse_args(argv)
@@ -160,7 +176,7 @@ def main(argv: list[str] | None = None) -> dict:
     scenes = [s for s in args.scenes.split(",") if s]
     rows, prep = [], {}
     for name in scenes:
-        print(f"{name}: model, then {args.queries} queries x {len(METHODS)} methods", flush=True)
+        print(f"{name}: model, then {args.queries} queries x {len(methods(args))} methods", flush=True)
         r, p = run_scene(name, args, settings)
         rows += r
         prep[name] = p
@@ -170,6 +186,7 @@ def main(argv: list[str] | None = None) -> dict:
     g, rm, lz = overall["groundtruth"], overall["roadmap"], overall["lazyprm"]
     ratios = {
         "total_time_roadmap_over_gt": rm["total_seconds"] / g["total_seconds"],
+        "solvable_time_roadmap_over_gt": rm["solvable_seconds"] / max(g["solvable_seconds"], 1e-9),
         "last10_checks_roadmap_over_gt": rm["gt_checks_per_query_last10"] / g["gt_checks_per_query_last10"],
         "loop_checks_roadmap_over_lazyprm": rm["gt_loop_checks_per_query"] / max(lz["gt_loop_checks_per_query"], 1e-9),
         "checks_roadmap_over_lazyprm": rm["gt_checks_per_query"] / max(lz["gt_checks_per_query"], 1e-9),
@@ -181,7 +198,8 @@ def main(argv: list[str] | None = None) -> dict:
     measured_c = g["gt_seconds"] / max(g["gt_checks_per_query"] * g["queries"], 1)
     break_even = (a_r - a_g) / (n_g - n_r) if n_g > n_r else math.inf
     meta = {"scenes": scenes, "queries": args.queries, "time_s": args.time, "lazyprm_time_s": args.lazyprm_time,
-            "train": args.train, "seed": args.seed, "quick": args.quick, "model_settings": settings or "paper",
+            "train": args.train, "seed": args.seed, "quick": args.quick,
+            "methods": list(methods(args)), "model_settings": settings or "paper",
             "machine": f"{platform.machine()} {platform.processor()}, {platform.python_version()}",
             "elapsed_s": elapsed, "measured_gt_us_per_check": 1e6 * measured_c,
             "break_even_gt_us_per_check": 1e6 * break_even if math.isfinite(break_even) else None}
@@ -209,23 +227,29 @@ def _markdown(res: dict) -> str:
         f"answered in order; {m['time_s']} s per query ({m['lazyprm_time_s']} s for lazyprm), half of it for the "
         f"learned pipeline before a ground-truth fallback. Model: DeepCollide {m['model_settings']}, "
         f"{m['train']} uniform samples (cost below, not in the totals). Machine {m['machine']}; "
-        f"this run took {m['elapsed_s']:.0f} s. Every path certified at 1/4 of the planning resolution.", "",
-        "| scene | method | certified | learned % | total s | median s | GT checks / query | last 10 | GT loop checks / query "
-        "| median length rad | re-check fails (1/4, 1/8) |",
-        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---|",
+        f"this run took {m['elapsed_s']:.0f} s. Every path certified at 1/4 of the planning resolution. "
+        "*Solvable s*: time over the queries some method certified (a query nobody solves costs every method its "
+        "whole budget). *False-free edges*: of the candidate edges ground truth judged in the loop (the prior "
+        "called them free; lazyprm presumes every edge free), the share that collide.", "",
+        "| scene | method | certified | learned % | total s | solvable s (n) | median s | GT checks / query | last 10 "
+        "| GT loop checks / query | false-free edges % | median length rad | re-check fails (1/4, 1/8) |",
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|",
     ]
     for scene, agg in [*res["per_scene"].items(), ("all", res["overall"])]:
         for meth, a in agg.items():
             lines.append(
                 f"| {scene} | {meth} | {a['certified']}/{a['queries']} | {f(100 * a['learned_share'], 0)} "
-                f"| {f(a['total_seconds'], 1)} | {f(a['median_seconds'], 3)} | {a['gt_checks_per_query']:.0f} "
+                f"| {f(a['total_seconds'], 1)} | {f(a['solvable_seconds'], 1)} ({a['solvable_queries']}) "
+                f"| {f(a['median_seconds'], 3)} | {a['gt_checks_per_query']:.0f} "
                 f"| {a['gt_checks_per_query_last10']:.0f} | {a['gt_loop_checks_per_query']:.0f} "
+                f"| {f(100 * a['edges_false_free'], 1)} "
                 f"| {f(a['median_length_rad'], 1)} | {a['recheck_failures']}, {a['half_resolution_recheck_failures']} |")
     r = res["ratios"]
     lines += [
         "", "## Targets", "",
         f"- total certified time, roadmap / ground truth: {r['total_time_roadmap_over_gt']:.2f} (target <= 0.33: "
-        f"{'met' if r['total_time_roadmap_over_gt'] <= 1 / 3 else 'NOT met'})",
+        f"{'met' if r['total_time_roadmap_over_gt'] <= 1 / 3 else 'NOT met'}); over the queries some method "
+        f"certified (solvable s): {r['solvable_time_roadmap_over_gt']:.2f}",
         f"- GT checks per query over the last 10, roadmap / ground truth: {r['last10_checks_roadmap_over_gt']:.2f} "
         f"(target <= 0.20: {'met' if r['last10_checks_roadmap_over_gt'] <= 0.2 else 'NOT met'})",
         f"- GT edge checks in the loop, learned prior / prior-free: {r['loop_checks_roadmap_over_lazyprm']:.2f} "

@@ -50,8 +50,11 @@ VERSION = 2
 #: the start and goal (the model may wrongly call a free endpoint colliding). Measured on a
 #: 30-query pareto-0 stream: 1.0 rad 10.8 s, 2.0 rad 7.8-8.4 s, 3.0 rad 7.3-11.7 s in total.
 TRUST_RADIUS = 2.0
-#: Growth steps one query may take before it gives up (the caller then plans with ground truth).
-MAX_GROWTHS = 4
+#: Growth steps one query may take before it gives up (the caller then plans with ground truth),
+#: and growth steps that found no path with the corrected model (its free space does not join
+#: start and goal: ground truth planning is the better bet).
+MAX_GROWTHS = 12
+MAX_FAILED_GROWTHS = 2
 
 
 class CorrectedChecker:
@@ -144,6 +147,7 @@ class QueryReport:
     reused_edges: int = 0
     path_edges: int = 0
     growth_seconds: float = 0.0
+    grown_found: int = 0
 
     @property
     def total_ground_truth_checks(self) -> int:
@@ -154,6 +158,7 @@ class QueryReport:
             "found": self.found,
             "rounds": self.rounds,
             "grown": self.grown,
+            "grown_found": self.grown_found,
             "seconds": self.seconds,
             "growth_seconds": self.growth_seconds,
             "ground_truth_checks": dict(self.ground_truth_checks),
@@ -201,6 +206,7 @@ class LazyRoadmap:
         grow_samples: int = 200,
         tree_neighbors: int = 5,
         max_growths: int = MAX_GROWTHS,
+        max_failed_growths: int = MAX_FAILED_GROWTHS,
         seed: int = 0,
     ) -> None:
         positive = {"resolution": resolution, "grow_time": grow_time}
@@ -213,6 +219,7 @@ class LazyRoadmap:
         _require_number("certified_discount", certified_discount, lo=0.0, hi=1.0, lo_open=True)
         for name, v, lo, hi in (("neighbors", neighbors, 1, 1000), ("grow_samples", grow_samples, 1, 100_000),
                                 ("tree_neighbors", tree_neighbors, 0, 1000), ("max_growths", max_growths, 1, 10**6),
+                                ("max_failed_growths", max_failed_growths, 1, 10**6),
                                 ("seed", seed, 0, 2**63 - 1)):
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not lo <= v <= hi:
                 raise PlanningError(f"{name}: expected an integer in [{lo}, {hi}], got {v!r}")
@@ -229,6 +236,7 @@ class LazyRoadmap:
         self.grow_samples = int(grow_samples)
         self.tree_neighbors = int(tree_neighbors)
         self.max_growths = int(max_growths)
+        self.max_failed_growths = int(max_failed_growths)
         self.rng = np.random.default_rng(seed)
         self._seed = int(seed)
         self.q = np.zeros((0, self.dof))
@@ -366,7 +374,7 @@ class LazyRoadmap:
             rep.rounds += 1
             path = self.shortest_path(s, g, use_prior)
             if path is None:
-                if rep.grown >= self.max_growths:
+                if rep.grown >= self.max_growths or rep.grown - rep.grown_found >= self.max_failed_growths:
                     break  # the roadmap does not reach this query: the caller's fallback plans it
                 self._grow(ground_truth, ends, (s, g), rep, deadline=t0 + time)
                 continue
@@ -502,6 +510,7 @@ class LazyRoadmap:
             index[tree_ends[0]] = s_idx
         if tree_ends[1] >= 0:
             index[tree_ends[1]] = g_idx
+        rep.grown_found += int(r.exact)
         if r.exact and len(r.waypoints) > 2:  # found: the path joins the roadmap as a chain
             inner = self.add_vertices(r.waypoints[1:-1])
             chain = [s_idx, *inner.tolist(), g_idx]
@@ -544,6 +553,7 @@ class LazyRoadmap:
             "grow_samples": self.grow_samples,
             "tree_neighbors": self.tree_neighbors,
             "max_growths": self.max_growths,
+            "max_failed_growths": self.max_failed_growths,
             "seed": self._seed,
         }
 
