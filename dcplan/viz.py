@@ -481,7 +481,7 @@ def html(drawing: Drawing) -> str:
                   " &middot; collision-free under ground truth"
     packed, meshes = _packed(drawing)
     commands = ",\n".join(f'"{c}"' for c in packed)
-    mesh_json = json.dumps(meshes).replace("</", "<\\/")
+    mesh_json = _script_json(meshes)
     return f"""<!DOCTYPE html>
 <html>
 <head>
@@ -526,7 +526,7 @@ var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
   delete viewer.handle_command;  // back to meshcat's own
   viewer.gui.open();  // show the animation controls; keep the scene tree folded
   if (viewer.scene_tree.folder) viewer.scene_tree.folder.close();
-  window.dcplan = {json.dumps(info)};
+  window.dcplan = {_script_json(info)};
 }})();
 </script>
 </body>
@@ -536,6 +536,14 @@ var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
 
 def _escape(text: str) -> str:
     return text.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")
+
+
+def _script_json(obj: Any) -> str:
+    """JSON to embed inside ``<script>``: no ``</script>``, ``<!--`` or line separator can end it early."""
+    text = json.dumps(obj)
+    for ch, code in (("<", "\\u003c"), (">", "\\u003e"), ("&", "\\u0026"), ("\u2028", "\\u2028"), ("\u2029", "\\u2029")):
+        text = text.replace(ch, code)
+    return text
 
 
 def write_html(scene: Scene, waypoints: ArrayLike | None, out: str | Path, **options: Any) -> Drawing:

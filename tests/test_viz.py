@@ -462,3 +462,20 @@ def test_view_html_open_hands_the_file_to_the_browser(tmp_path):
     assert r.returncode == 0, r.stderr
     assert r.stdout.strip() == f"wrote {out}: demo, a still picture"
     assert seen.read_text().strip() == out.resolve().as_uri()
+
+
+def test_hostile_scene_name_runs_no_script_in_chromium(chromium, demo_scene, tmp_path):
+    """A scene name that closes the page's <script> block stays text: nothing of it runs."""
+    import dataclasses
+
+    name = "</script><script>window.pwned = 1</script><!--"
+    hostile = dataclasses.replace(demo_scene, name=name)
+    out = tmp_path / "hostile.html"
+    viz.write_html(hostile, None, out)
+    page = chromium.new_page(viewport=VIEWPORT)
+    page.goto(out.resolve().as_uri())
+    page.wait_for_function("window.dcplan && window.dcplan.ready", timeout=60_000)
+    assert page.evaluate("typeof window.pwned") == "undefined"
+    assert page.evaluate("window.dcplan.scene") == name  # the name arrives intact, as data
+    assert page.title() == f"dcplan: {name}"
+    page.close()
