@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -20,23 +21,78 @@ from .errors import DcplanError
 Handler = Callable[[argparse.Namespace], int]
 
 
-def _positive_int(text: str) -> int:
+#: The largest count (-n, -k, --occupancy, --obstacles, ...) accepted: 1e8 configurations of 21 DoF
+#: are 17 GB of float64 already; the paper's largest data sets have 1e6 samples.
+MAX_COUNT = 10**8
+_COUNT = "1e8"
+#: The most labelling processes: each holds a PyBullet world (~50 MB); ``label`` also caps them at
+#: the work available (one chunk each at least).
+MAX_WORKERS = 256
+#: Seeds go to numpy (the generator's legacy ``np.random.seed`` takes [0, 2**32 - 1]), torch and OMPL.
+MAX_SEED = 2**32 - 1
+
+
+def _integer(text: str, lo: int, hi: int, what: str) -> int:
+    """``text`` as an integer in [lo, hi] ("1e4" style allowed); ArgumentTypeError saying ``what``."""
+    text = text.strip()
+    v: int | None
     try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+        if "e" in text.lower():
+            f = float(text)
+            if not (math.isfinite(f) and f == int(f)):
+                raise ValueError(text)
+            v = int(f)
+        else:
+            v = int(text)
+    except (ValueError, OverflowError):
+        v = None
+    if v is None or not lo <= v <= hi:
+        raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}")
     return v
 
 
+def _positive_int(text: str) -> int:
+    return _integer(text, 1, MAX_COUNT, f"a positive integer up to {_COUNT}")
+
+
 def _count(text: str) -> int:
+    return _integer(text, 0, MAX_COUNT, f"a non-negative integer up to {_COUNT}")
+
+
+def _seed(text: str) -> int:
+    return _integer(text, 0, MAX_SEED, "an integer in [0, 2**32 - 1]")
+
+
+def _workers(text: str) -> int:
+    return _integer(text, 1, MAX_WORKERS, f"an integer in [1, {MAX_WORKERS}]")
+
+
+def _training_count(text: str) -> int:
+    """``dcplan demo -n``: enough samples for a validation split (DeepCollide keeps 5 %)."""
+    return _integer(text, 10, MAX_COUNT, f"an integer in [10, {_COUNT}]")
+
+
+def _seconds(text: str) -> float:
+    """A time limit: a positive number of seconds up to MAX_SECONDS (no NaN, no inf)."""
+    from .planning.space import MAX_SECONDS
+
     try:
-        v = int(float(text)) if "e" in text.lower() else int(text)
+        v = float(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {text!r}") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {text!r}")
+        v = math.nan
+    if not 0 < v <= MAX_SECONDS:
+        raise argparse.ArgumentTypeError(f"expected a positive number of seconds up to {MAX_SECONDS:.0f}, got {text!r}")
+    return v
+
+
+def _finite(text: str) -> float:
+    """A finite number (a decision threshold: NaN would make a learned checker call everything free)."""
+    try:
+        v = float(text)
+    except ValueError:
+        v = math.nan
+    if not math.isfinite(v):
+        raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
     return v
 
 
@@ -44,9 +100,11 @@ def _count(text: str) -> int:
 
 
 def cmd_scene_generate(args: argparse.Namespace) -> int:
+    from .files import check_output
     from .generator import generate
     from .scene import save_scene
 
+    check_output(args.output, "-o")
     scene = generate(args.arms, args.obstacles, args.arrangement, args.seed, name=args.name)
     save_scene(scene, args.output)
     print(f"wrote {args.output}: {scene.name}, {len(scene.arms)} arms ({scene.dof} DoF), "
@@ -110,8 +168,10 @@ def cmd_scene_list(args: argparse.Namespace) -> int:
 
 def cmd_data(args: argparse.Namespace) -> int:
     from .dataset import sample_uniform
+    from .files import check_output
     from .scene import load_scene
 
+    check_output(args.output, "-o")
     scene = load_scene(args.scene)
     ds = sample_uniform(scene, args.n, seed=args.seed, workers=args.workers, progress=True)
     ds.save(args.output)
@@ -141,7 +201,7 @@ def build_parser() -> argparse.ArgumentParser:
     gen.add_argument("--obstacles", type=_count, required=True, help="number of obstacles (cubes and spheres alternate)")
     gen.add_argument("--arrangement", choices=["default", "close", "far"], default="default",
                      help="base distances: default 0.5-5.0 m, close 0.5-2.0 m, far 2.0-5.0 m")
-    gen.add_argument("--seed", type=int, default=0, help="numpy legacy seed (the paper's draw order)")
+    gen.add_argument("--seed", type=_seed, default=0, help="numpy legacy seed (the paper's draw order)")
     gen.add_argument("--name", default=None, help="scene name written into the file")
     gen.add_argument("-o", "--output", type=Path, required=True, help="scene file to write (YAML)")
     gen.set_defaults(func=cmd_scene_generate)
@@ -150,8 +210,8 @@ def build_parser() -> argparse.ArgumentParser:
     show.add_argument("scene", metavar="NAME_OR_FILE", help="short name (paper/pareto-0) or YAML file")
     show.add_argument("--occupancy", type=_count, default=0, metavar="N",
                       help="also estimate the fraction of C-space in collision from N uniform samples")
-    show.add_argument("--seed", type=int, default=0, help="seed of the occupancy samples")
-    show.add_argument("--workers", type=_positive_int, default=None, help="labelling processes (default: all cores)")
+    show.add_argument("--seed", type=_seed, default=0, help="seed of the occupancy samples")
+    show.add_argument("--workers", type=_workers, default=None, help="labelling processes (default: all cores)")
     show.add_argument("--json", action="store_true", help="print one JSON object")
     show.set_defaults(func=cmd_scene_show)
 
@@ -160,9 +220,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     data = sub.add_parser("data", help="sample uniform configurations and label them with ground truth")
     data.add_argument("--scene", required=True, help="short name or YAML file")
-    data.add_argument("-n", type=_count, required=True, help="number of configurations (1e4 style allowed)")
-    data.add_argument("--seed", type=int, default=0, help="sampling seed")
-    data.add_argument("--workers", type=_positive_int, default=None, help="labelling processes (default: all cores)")
+    data.add_argument("-n", type=_positive_int, required=True, help="number of configurations (1e4 style allowed)")
+    data.add_argument("--seed", type=_seed, default=0, help="sampling seed")
+    data.add_argument("--workers", type=_workers, default=None, help="labelling processes (default: all cores)")
     data.add_argument("-o", "--output", type=Path, required=True, help="dataset file to write (.npz)")
     data.set_defaults(func=cmd_data)
 
@@ -179,8 +239,11 @@ EXTRA_COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = []
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
+    from .files import check_output
     from .sweep import load_spec, run_sweep
+    from .sweep.runner import ROWS
 
+    check_output(args.output, "-o", folder=True, inside=("sweep.json", ROWS))
     spec = load_spec(args.spec, args.profile)
     n = len(spec.tasks())
     print(f"sweep {spec.name} ({spec.profile}): {n} tasks on {len(spec.scenes)} scenes -> {args.output}", flush=True)
@@ -190,8 +253,10 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def cmd_report(args: argparse.Namespace) -> int:
+    from .files import check_output
     from .sweep.report import make_report
 
+    check_output(Path(args.dir) / "REPORT.md", "DIR")
     path = make_report(args.dir)
     print(f"wrote {path} (and its figures beside it)")
     return 0
@@ -230,15 +295,21 @@ def _view_positive_float(text: str) -> float:
 def cmd_view(args: argparse.Namespace) -> int:
     from . import viz
     from .pathfile import read_path
-    from .scene import load_scene
+    from .scene import load_scene, load_shipped_scene
 
     if args.html is not None and args.zmq_url is not None:
         raise DcplanError("--zmq-url is for the live viewer; leave it out with --html (the file needs no server)")
+    if args.html is not None:
+        from .files import check_output
+
+        check_output(args.html, "--html")
     path_file = read_path(args.path) if args.path is not None else None
-    name = args.scene if args.scene is not None else (path_file.scene if path_file is not None else None)
-    if name is None:
+    if args.scene is not None:
+        scene = load_scene(args.scene)
+    elif path_file is not None and path_file.scene is not None:  # read from a file: a shipped name only
+        scene = load_shipped_scene(path_file.scene, path_file.source, "scene")
+    else:
         raise DcplanError("view: give --scene NAME_OR_FILE" + (f" ({args.path} names no scene)" if args.path else ""))
-    scene = load_scene(name)
     waypoints = path_file.check(scene) if path_file is not None else None
     options = {"step": args.step, "fps": args.fps, "trace": args.trace, "collisions": args.collisions}
     if args.html is not None:
@@ -248,6 +319,9 @@ def cmd_view(args: argparse.Namespace) -> int:
             hit = len(drawing.colliding_frames)
             what = (f"{len(drawing.frames)} frames ({drawing.duration:.1f} s), "
                     + (f"{hit} in collision under ground truth (red)" if hit else "none in collision"))
+            if drawing.coarsened_from:
+                what += (f"; the path's {drawing.coarsened_from} waypoints are too many to animate each, "
+                         "so the frames are an even sample of them (a frame is red if any waypoint it stands for collides)")
         print(f"wrote {args.html}: {scene.name}, {what}")
         if args.open:
             viz.open_file(args.html)
@@ -353,6 +427,22 @@ def load_checker(spec: str, scene: object, threshold: float | None = None) -> tu
     return model, f"{model.kind} ({path})"
 
 
+def _check_plan_outputs(args: argparse.Namespace, scene: object) -> None:
+    """Before any work: every file ``dcplan plan`` writes can be written, each its own file, and
+    an existing ``--harvest`` file is a dataset of this scene (the harvest appends to it)."""
+    from .files import check_outputs
+
+    check_outputs([("-o", args.output), ("--html", args.html), ("--harvest", args.harvest), ("--memory", args.memory)])
+    if args.harvest is not None and args.certify is None and args.harvest.exists():
+        from .dataset import Dataset
+        from .errors import DatasetError
+
+        try:
+            Dataset.load(args.harvest, scene)  # type: ignore[arg-type]
+        except DatasetError as exc:
+            raise DatasetError(f"--harvest: {exc} (the harvest appends to a dataset of this scene)") from None
+
+
 def cmd_plan(args: argparse.Namespace) -> int:
     from .files import atomic_write_text
     from .groundtruth import GroundTruth
@@ -371,6 +461,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
     preset = load_preset(args.preset)
     if args.memory is not None and args.certify is None:
         raise DcplanError("--memory applies to --certify roadmap|lazyprm")
+    _check_plan_outputs(args, scene)
     if args.certify is not None:  # before any model is loaded or trained
         from .planning.certify import validate_strategy
 
@@ -400,11 +491,6 @@ def cmd_plan(args: argparse.Namespace) -> int:
     c = result.counts
     print(f"  checker asked: {c.states} states, {c.motions} motions ({c.motion_states} interpolated "
           f"states, {c.invalid_motions} invalid) at {result.resolution:.4f} rad")
-    if args.harvest:
-        h = harvest(scene, result.recorder, args.harvest, exact=exact, workers=args.workers, seed=args.seed)  # type: ignore[arg-type]
-        what = f"appended to {h.appended_to} existing" if h.appended_to else "new file"
-        print(f"  harvested {h.distinct} distinct states ({h.recorded} checks; "
-              f"{h.labelled_by_ground_truth} labelled by ground truth) -> {h.path} ({what}, {h.total} in all)")
     verified: bool | None = None
     if verify and result.exact:
         res = args.verify_resolution or result.resolution * DEFAULT_VERIFY_FACTOR
@@ -421,8 +507,13 @@ def cmd_plan(args: argparse.Namespace) -> int:
         verified = chk.valid
     data = result.to_json()
     data["checker"] = label
-    atomic_write_text(args.output, json.dumps(data, indent=1) + "\n")
+    atomic_write_text(args.output, json.dumps(data, indent=1) + "\n")  # the primary result first
     print(f"wrote {args.output}")
+    if args.harvest:
+        h = harvest(scene, result.recorder, args.harvest, exact=exact, workers=args.workers, seed=args.seed)  # type: ignore[arg-type]
+        what = f"appended to {h.appended_to} existing" if h.appended_to else "new file"
+        print(f"  harvested {h.distinct} distinct states ({h.recorded} checks; "
+              f"{h.labelled_by_ground_truth} labelled by ground truth) -> {h.path} ({what}, {h.total} in all)")
     if args.html and result.found:
         from .viz import write_html
 
@@ -521,18 +612,18 @@ def _register_plan(sub: argparse._SubParsersAction) -> None:
                     help="comma-separated radians (dof values), or 'random' (collision-free, drawn with --seed); "
                          "write --start=-0.5,... when the first value is negative")
     pl.add_argument("--goal", required=True, type=_configuration_arg, metavar="Q|random", help="as --start")
-    pl.add_argument("--time", type=float, default=5.0, help="planning time limit, seconds (default 5)")
-    pl.add_argument("--seed", type=int, default=0, help="seed of OMPL's sampling and of random start/goal")
+    pl.add_argument("--time", type=_seconds, default=5.0, help="planning time limit, seconds (default 5)")
+    pl.add_argument("--seed", type=_seed, default=0, help="seed of OMPL's sampling and of random start/goal")
     pl.add_argument("--first", action="store_true",
                     help="stop at the first solution (optimising planners otherwise use all of --time)")
-    pl.add_argument("--threshold", type=float, default=None, help="decision threshold of a learned checker")
+    pl.add_argument("--threshold", type=_finite, default=None, help="decision threshold of a learned checker")
     pl.add_argument("--motion-batches", type=_stages_arg, default=None, metavar="doubling|one|K,K,...",
                     help="how a learned checker gets an edge's states, in OMPL's order, stopping at the first "
                          "batch with a collision: leading batch sizes then the rest (default 1,1,1,1,1,1,1,1), "
                          "'doubling' (1, 2, 4, ...), or 'one' call per edge; the answer is the same")
     pl.add_argument("--verify", action="store_true",
                     help="check the path densely with ground truth (start and goal must be free under it)")
-    pl.add_argument("--verify-resolution", type=float, default=None, metavar="RAD",
+    pl.add_argument("--verify-resolution", type=_view_positive_float, default=None, metavar="RAD",
                     help="verification spacing, radians (default: a quarter of the planning resolution)")
     pl.add_argument("--repair", action="store_true",
                     help="replan segments that collide under ground truth (implies --verify)")
@@ -547,7 +638,7 @@ def _register_plan(sub: argparse._SubParsersAction) -> None:
                          "then written back), bound to the scene, the model and the resolution")
     pl.add_argument("--harvest", type=Path, default=None, metavar="FILE",
                     help="save every state the planner checked, labelled by ground truth (appends)")
-    pl.add_argument("--workers", type=_positive_int, default=None, help="labelling processes for --harvest")
+    pl.add_argument("--workers", type=_workers, default=None, help="labelling processes for --harvest")
     pl.add_argument("--html", type=Path, default=None, help="also write a static HTML replay of the path")
     pl.add_argument("--view", action="store_true", help="show the path live in meshcat (Ctrl-C to stop)")
     pl.add_argument("-o", "--output", type=Path, required=True, help="path file to write (JSON)")
@@ -595,6 +686,9 @@ def cmd_train(args: argparse.Namespace) -> int:
     from .dataset import Dataset, concatenate
     from .models import model_class, train_model
 
+    from .files import check_output
+
+    check_output(args.output, "-o")
     settings = _parse_settings(args.set)
     cls = model_class(args.model)
     if args.seed is not None:
@@ -620,17 +714,17 @@ def cmd_eval(args: argparse.Namespace) -> int:
     from .dataset import Dataset
     from .metrics import confusion, inference_timings
     from .models import load_model, read_header
-    from .scene import load_scene
+    from .scene import load_scene, load_shipped_scene
 
     if args.scene:
         scene = load_scene(args.scene)
     else:
         header = read_header(args.model)
         name = header["scene"].get("name", "")
-        try:
-            scene = load_scene(name)
-        except DcplanError:
-            raise DcplanError(f"{args.model}: fitted on scene {name!r}, which is not a shipped scene; pass --scene") from None
+        try:  # a name read from a file: a shipped scene's short name, never a path
+            scene = load_shipped_scene(name, str(args.model), "model header field scene.name")
+        except DcplanError as exc:
+            raise DcplanError(f"{exc}; pass --scene NAME_OR_FILE") from None
     model = load_model(args.model, scene)
     ds = Dataset.load(args.data, scene)
     c = confusion(model.collides(ds.q), ds.collides)
@@ -664,7 +758,7 @@ def _register_models(sub: argparse._SubParsersAction) -> None:
     tr.add_argument("--model", choices=["deepcollide", "fastron"], required=True, help="model kind")
     tr.add_argument("--set", action="append", metavar="KEY=VALUE",
                     help="a hyperparameter, e.g. L=12, width=128, gamma=10 (repeatable)")
-    tr.add_argument("--seed", type=int, default=None, help="training seed (same as --set seed=S)")
+    tr.add_argument("--seed", type=_seed, default=None, help="training seed (same as --set seed=S)")
     tr.add_argument("--quiet", action="store_true", help="no progress bar")
     tr.add_argument("-o", "--output", type=Path, required=True, help="model file to write (.safetensors)")
     tr.set_defaults(func=cmd_train)
@@ -688,6 +782,9 @@ def cmd_problems(args: argparse.Namespace) -> int:
     from .problems import make_problems
     from .scene import load_scene
 
+    from .files import check_output
+
+    check_output(args.output, "-o")
     scene = load_scene(args.scene)
     ps = make_problems(scene, args.k, seed=args.seed, solve_time=args.time, progress=True)
     ps.save(args.output)
@@ -697,17 +794,24 @@ def cmd_problems(args: argparse.Namespace) -> int:
 
 
 def _float_list(text: str) -> list[float]:
+    """Comma-separated finite numbers (decision thresholds), at least one."""
     try:
-        return [float(v) for v in text.split(",") if v.strip()]
+        values = [float(v) for v in text.split(",") if v.strip()]
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from None
+        values = []
+    if not values or not all(math.isfinite(v) for v in values):
+        raise argparse.ArgumentTypeError(f"expected comma-separated finite numbers, got {text!r}")
+    return values
 
 
 def cmd_bench_plan(args: argparse.Namespace) -> int:
-    from .planbench import CheckerEntry, run_plan_benchmark
+    from .files import check_output
+    from .planbench import OUTPUT_FILES, CheckerEntry, run_plan_benchmark
     from .problems import load_problems
     from .scene import load_scene
 
+    check_output(args.output, "-o", folder=True, inside=OUTPUT_FILES)
+    check_output(Path(args.output) / "ompl", "-o", folder=True)
     scene = load_scene(args.scene)
     problems = load_problems(args.problems, scene)
     strategies = args.certify or []
@@ -745,8 +849,8 @@ def _register_bench(sub: argparse._SubParsersAction) -> None:
     pr = sub.add_parser("problems", help="make start/goal pairs (GT-free, straight line colliding, GT-solvable)")
     pr.add_argument("--scene", required=True, help="short name or YAML file")
     pr.add_argument("-k", type=_positive_int, required=True, help="number of pairs")
-    pr.add_argument("--seed", type=int, default=0, help="seed of the pair draws")
-    pr.add_argument("--time", type=float, default=30.0, help="seconds ground-truth RRTConnect gets per pair")
+    pr.add_argument("--seed", type=_seed, default=0, help="seed of the pair draws")
+    pr.add_argument("--time", type=_seconds, default=30.0, help="seconds ground-truth RRTConnect gets per pair")
     pr.add_argument("-o", "--output", type=Path, required=True, help="problem file to write (JSON)")
     pr.set_defaults(func=cmd_problems)
     bench = sub.add_parser("bench", help="benchmarks")
@@ -757,8 +861,8 @@ def _register_bench(sub: argparse._SubParsersAction) -> None:
     bp.add_argument("--checkers", default="groundtruth", help="comma-separated: groundtruth and/or model files")
     bp.add_argument("--presets", default="RRTConnect", help="comma-separated preset names (planners/)")
     bp.add_argument("--runs", type=_positive_int, default=1, help="runs per problem")
-    bp.add_argument("--time", type=float, default=10.0, help="planning time limit per run, seconds")
-    bp.add_argument("--repair-time", type=float, default=5.0, help="seconds per replanned stretch in repair")
+    bp.add_argument("--time", type=_seconds, default=10.0, help="planning time limit per run, seconds")
+    bp.add_argument("--repair-time", type=_seconds, default=5.0, help="seconds per replanned stretch in repair")
     bp.add_argument("--no-repair", action="store_true", help="verify only; do not repair invalid paths")
     bp.add_argument("--thresholds", type=_float_list, default=None,
                     help="decision thresholds to sweep for learned checkers (the safety knob), e.g. -0.5,0,0.5")
@@ -767,7 +871,7 @@ def _register_bench(sub: argparse._SubParsersAction) -> None:
                          "groundtruth and lazyprm run for the groundtruth checker, roadmap and repair for models")
     bp.add_argument("--persistent", action="store_true",
                     help="with --certify: a roadmap keeps its memory across the problems (default: empty each run)")
-    bp.add_argument("--seed", type=int, default=0, help="base seed of the runs")
+    bp.add_argument("--seed", type=_seed, default=0, help="base seed of the runs")
     bp.add_argument("-o", "--output", type=Path, required=True, help="output folder")
     bp.set_defaults(func=cmd_bench_plan)
 
@@ -779,9 +883,11 @@ EXTRA_COMMANDS.append(_register_bench)
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    from .demo import run_demo
+    from .demo import OUTPUT_FILES, run_demo
+    from .files import check_output
     from .scene import load_scene
 
+    check_output(args.output, "-o", folder=True, inside=OUTPUT_FILES[:1] if args.no_html else OUTPUT_FILES)
     scene = load_scene(args.scene)
     r = run_demo(scene, kind=args.checker, out=args.output, n_train=args.n, seed=args.seed, time_limit=args.time,
                  html=not args.no_html)
@@ -800,9 +906,9 @@ def _register_demo(sub: argparse._SubParsersAction) -> None:
     dm.add_argument("--checker", choices=["deepcollide", "deepcollide-fast", "fastron"], default="deepcollide",
                     help="learned checker: the paper's DeepCollide (default), the fast setting (L 8, width 64), "
                          "or Fastron FK")
-    dm.add_argument("-n", type=_count, default=20000, help="uniform training samples (default 20000)")
-    dm.add_argument("--seed", type=int, default=0, help="seed of data, training, query and planning")
-    dm.add_argument("--time", type=float, default=5.0, help="planning time limit, seconds")
+    dm.add_argument("-n", type=_training_count, default=20000, help="uniform training samples (default 20000)")
+    dm.add_argument("--seed", type=_seed, default=0, help="seed of data, training, query and planning")
+    dm.add_argument("--time", type=_seconds, default=5.0, help="planning time limit, seconds")
     dm.add_argument("--no-html", action="store_true", help="skip the HTML replay")
     dm.add_argument("-o", "--output", type=Path, default=Path("results/demo"), help="output folder (default results/demo)")
     dm.set_defaults(func=cmd_demo)
@@ -811,17 +917,67 @@ def _register_demo(sub: argparse._SubParsersAction) -> None:
 EXTRA_COMMANDS.append(_register_demo)
 
 
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in the main thread like Ctrl-C, so that cleanup runs (process pools are
+    terminated, temporaries removed, a viewer's server stopped) and one line is printed."""
+
+
+def _raise_terminated(signum: int, frame: object) -> None:
+    raise _Terminated
+
+
+def _one_line(message: str) -> str:
+    """``message`` with line breaks and other control characters escaped: an error stays one line
+    even where it quotes a name or path given with a newline in it."""
+    return "".join(c if c.isprintable() or c == "\t" else repr(c)[1:-1] for c in message)
+
+
+def _stdout_closed() -> bool:
+    """True if stdout is a pipe whose reader has gone; then stdout is pointed at /dev/null, so
+    the interpreter's last flush stays quiet."""
+    import os
+    import select
+
+    try:
+        fd = sys.stdout.fileno()
+        poller = select.poll()
+        poller.register(fd, select.POLLOUT)
+        if not any(ev & select.POLLERR for _, ev in poller.poll(0)):
+            return False
+        os.dup2(os.open(os.devnull, os.O_WRONLY), fd)
+    except (OSError, ValueError, AttributeError):  # no real stdout (a test's StringIO)
+        return False
+    return True
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    import signal
+    import threading
+
     parser = build_parser()
     args = parser.parse_args(argv)
+    main_thread = threading.current_thread() is threading.main_thread()
+    old = signal.signal(signal.SIGTERM, _raise_terminated) if main_thread else None
     try:
-        return int(args.func(args) or 0)
+        rc = int(args.func(args) or 0)
+        sys.stdout.flush()  # a reader that stopped early (dcplan ... | head) shows here, not at exit
+        return rc
     except DcplanError as exc:
-        print(f"dcplan: error: {exc}", file=sys.stderr)
+        print(f"dcplan: error: {_one_line(str(exc))}", file=sys.stderr)
         return 2
+    except BrokenPipeError:
+        if not _stdout_closed():
+            raise
+        return 141  # 128 + SIGPIPE: what a shell reports for a writer whose reader went away
+    except _Terminated:
+        print("dcplan: terminated (SIGTERM)", file=sys.stderr)
+        return 128 + signal.SIGTERM
     except KeyboardInterrupt:
         print("dcplan: interrupted", file=sys.stderr)
         return 130
+    finally:
+        if main_thread:
+            signal.signal(signal.SIGTERM, old)
 
 
 if __name__ == "__main__":

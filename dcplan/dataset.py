@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import io
 import zipfile
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -24,6 +25,10 @@ from .files import atomic_write_bytes
 from .scene import Scene
 
 REQUIRED = ("q", "collides", "fingerprint")
+#: Largest array a dataset file may hold, bytes uncompressed: 10 million configurations at 42 DoF
+#: (3.4 GB) is far beyond the paper's 30,000; a small compressed file claiming more is refused
+#: before numpy allocates it.
+MAX_ARRAY_BYTES = 4 * 1024**3
 
 
 @dataclass
@@ -70,7 +75,8 @@ class Dataset:
         return self.subset(perm[:cut]), self.subset(perm[cut:])
 
     def check_scene(self, scene: Scene, path: str | Path = "<dataset>") -> None:
-        """Raise DatasetError unless this dataset was labelled for ``scene``."""
+        """Raise DatasetError unless this dataset was labelled for ``scene`` and every row lies
+        within its joint limits (a row outside them is a configuration the scene cannot have)."""
         if self.fingerprint != scene.fingerprint:
             raise DatasetError(
                 f"{path}: labelled for scene fingerprint {self.fingerprint} ({self.scene or 'unnamed'}), "
@@ -78,6 +84,15 @@ class Dataset:
             )
         if self.dof != scene.dof:
             raise DatasetError(f"{path}: configurations have {self.dof} values, scene {scene.name!r} has {scene.dof} DoF")
+        check_rows(self.q, path)
+        tol = 1e-9
+        bad = (self.q < scene.lower - tol) | (self.q > scene.upper + tol)
+        if bad.any():
+            i, j = np.argwhere(bad)[0]
+            raise DatasetError(
+                f"{path}: row {i}: joint {j} = {self.q[i, j]:.6g} rad is outside the joint limits "
+                f"[{scene.lower[j]:.6g}, {scene.upper[j]:.6g}] of scene {scene.name!r}"
+            )
 
     def save(self, path: str | Path) -> None:
         """Write to ``path`` as one .npz, through a temporary file and a rename."""
@@ -99,6 +114,7 @@ class Dataset:
         path = Path(path)
         if not path.exists():
             raise DatasetError(f"{path}: no such dataset file")
+        _check_archive(path)
         try:
             with np.load(path, allow_pickle=False) as z:
                 missing = [k for k in REQUIRED if k not in z.files]
@@ -106,25 +122,36 @@ class Dataset:
                     raise DatasetError(f"{path}: not a dcplan dataset (missing {', '.join(missing)})")
                 q, collides = z["q"], z["collides"]
                 meta = {k: z[k] for k in ("fingerprint", "scene", "source", "seed") if k in z.files}
-        except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
+        except (OSError, ValueError, zipfile.BadZipFile, EOFError, zlib.error) as exc:
             if isinstance(exc, DatasetError):
                 raise
-            raise DatasetError(f"{path}: not a readable .npz dataset ({exc})") from None
+            raise DatasetError(f"{path}: not a readable .npz dataset ({' '.join(str(exc).split())})") from None
         if q.ndim != 2 or not np.issubdtype(q.dtype, np.floating):
             raise DatasetError(f"{path}: field q must be a float (N, dof) array, got {q.dtype} {q.shape}")
         if collides.shape != (len(q),) or collides.dtype != bool:
             raise DatasetError(f"{path}: field collides must be a bool ({len(q)},) array, got {collides.dtype} {collides.shape}")
+        if len(q) == 0:
+            raise DatasetError(f"{path}: the dataset holds no configurations")
+        check_rows(q, path)
         ds = cls(
             q,
             collides,
-            str(meta["fingerprint"]),
-            str(meta.get("scene", "")),
-            str(meta.get("source", "uniform")),
-            int(meta.get("seed", -1)),
+            _meta_text(meta, "fingerprint", "", path),
+            _meta_text(meta, "scene", "", path),
+            _meta_text(meta, "source", "uniform", path),
+            _meta_seed(meta, path),
         )
         if scene is not None:
             ds.check_scene(scene, path)
         return ds
+
+
+def check_rows(q: NDArray[np.floating], path: str | Path = "<dataset>") -> None:
+    """DatasetError naming ``path`` and the first row of ``q`` (N, dof) holding NaN or inf."""
+    finite = np.isfinite(q).all(axis=1)
+    if not finite.all():
+        i = int(np.argmin(finite))
+        raise DatasetError(f"{path}: row {i}: configuration holds NaN or infinite values")
 
 
 def concatenate(datasets: list[Dataset]) -> Dataset:
@@ -157,3 +184,63 @@ def sample_uniform(scene: Scene, n: int, seed: int = 0, workers: int | None = No
     """Draw ``n`` uniform configurations and label them with ground truth on ``workers`` processes."""
     q = uniform_samples(scene, n, seed)
     return Dataset(q, label(scene, q, workers=workers, progress=progress), scene.fingerprint, scene.name, "uniform", seed)
+
+
+def _check_archive(path: Path) -> None:
+    """DatasetError unless ``path`` is a zip archive (.npz) whose arrays' headers are plain
+    (no pickled objects) and declare no more bytes than they hold, up to :data:`MAX_ARRAY_BYTES`."""
+    try:
+        with open(path, "rb") as fh:
+            magic = fh.read(6)
+        if not magic:
+            raise DatasetError(f"{path}: empty file; expected a .npz dataset (write datasets with dcplan data)")
+        if magic == b"\x93NUMPY":
+            raise DatasetError(f"{path}: not a readable .npz dataset (a single .npy array; write datasets with dcplan data)")
+        if not magic.startswith(b"PK"):
+            raise DatasetError(f"{path}: not a readable .npz dataset (not a zip archive; write datasets with dcplan data)")
+        with zipfile.ZipFile(path) as zf:
+            for info in zf.infolist():
+                if info.filename.endswith(".npy"):
+                    _check_member(zf, info, path)
+    except (OSError, zipfile.BadZipFile, EOFError, ValueError, zlib.error) as exc:
+        if isinstance(exc, DatasetError):
+            raise
+        raise DatasetError(f"{path}: not a readable .npz dataset ({' '.join(str(exc).split())})") from None
+
+
+def _check_member(zf: zipfile.ZipFile, info: zipfile.ZipInfo, path: Path) -> None:
+    """DatasetError if the array ``info`` of a dataset archive is an object array or declares
+    more bytes than the archive says it holds (or than :data:`MAX_ARRAY_BYTES`)."""
+    name = info.filename[: -len(".npy")]
+    with zf.open(info) as fh:
+        version = np.lib.format.read_magic(fh)
+        read = np.lib.format.read_array_header_1_0 if version == (1, 0) else np.lib.format.read_array_header_2_0
+        shape, _, dtype = read(fh)  # the header only, no data (version 3.0 differs from 2.0 in encoding only)
+    if dtype.hasobject:
+        raise DatasetError(f"{path}: field {name} holds Python objects (pickled data), which dcplan never loads")
+    nbytes = int(np.prod(shape, dtype=object)) * dtype.itemsize
+    if nbytes > min(info.file_size, MAX_ARRAY_BYTES):
+        raise DatasetError(
+            f"{path}: field {name} declares a {shape} {dtype} array ({nbytes:,} bytes) but the file holds "
+            f"{info.file_size:,} bytes for it (limit {MAX_ARRAY_BYTES:,})"
+        )
+
+
+def _meta_text(meta: dict[str, np.ndarray], key: str, default: str, path: Path) -> str:
+    """A string field of a dataset file (a 0-d str array); DatasetError naming it otherwise."""
+    if key not in meta:
+        return default
+    v = meta[key]
+    if v.shape != () or v.dtype.kind != "U":
+        raise DatasetError(f"{path}: field {key} must be a string, got a {v.dtype} array of shape {v.shape}")
+    return str(v)
+
+
+def _meta_seed(meta: dict[str, np.ndarray], path: Path) -> int:
+    """The ``seed`` field of a dataset file (a 0-d integer array), -1 when absent."""
+    if "seed" not in meta:
+        return -1
+    v = meta["seed"]
+    if v.shape != () or v.dtype.kind not in "iu":
+        raise DatasetError(f"{path}: field seed must be an integer, got a {v.dtype} array of shape {v.shape}")
+    return int(v)

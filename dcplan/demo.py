@@ -29,6 +29,10 @@ DEMO_TRAIN = 20_000
 DEMO_TEST = 2_000
 
 
+#: What the demo writes in its output folder: the path (the primary result), then the replay page.
+OUTPUT_FILES = ("path.json", "replay.html")
+
+
 #: Learned checkers the demo and ``dcplan plan --checker NAME`` train (or reuse) by name.
 DEFAULT_CHECKERS = ("deepcollide", "deepcollide-fast", "fastron")
 
@@ -118,17 +122,17 @@ def run_demo(
         log(f"[5/5] independent ground-truth re-check at {v.resolution:.4f} rad ({v.states_checked} checks, "
             f"{v.seconds:.2f} s): {'collision-free' if v.valid else 'IN COLLISION'}")
         verified = v.valid
-    cert.save_memory(memory_file)
     out.mkdir(parents=True, exist_ok=True)
-    path_file = out / "path.json"
+    path_file = out / OUTPUT_FILES[0]
     data = path_json(scene, result, kind, "RRTConnect", seed, time_limit, start, goal)
-    atomic_write_text(path_file, json.dumps(data, indent=1) + "\n")
+    atomic_write_text(path_file, json.dumps(data, indent=1) + "\n")  # the primary result first
     html_file = None
     if html and result.found:
         from .viz import write_html
 
-        html_file = out / "replay.html"
+        html_file = out / OUTPUT_FILES[1]
         write_html(scene, result.waypoints, html_file)
+    cert.save_memory(memory_file)
     summary = {
         "scene": scene.name, "fingerprint": scene.fingerprint, "checker": kind, "train_samples": n_train,
         "occupancy": train.occupancy, "accuracy": c.accuracy, "tpr": c.tpr, "tnr": c.tnr,

@@ -37,3 +37,16 @@ class ModelError(DcplanError, ValueError):
 
 class PlanningError(DcplanError, ValueError):
     """A planning request is invalid (bad start or goal, bad preset) or a planner cannot run."""
+
+
+class OutputError(DcplanError):
+    """An output path cannot be written: it is a folder (or a file where a folder is needed), its
+    folder cannot be created, or the file system refuses the write."""
+
+
+class CollidingEndpointError(PlanningError):
+    """The start or goal of one query is in collision (per the checker or ground truth).
+
+    A property of that query alone: a benchmark records it for the run and goes on, while any
+    other :class:`PlanningError` (a bad time limit, a bad preset) stops the whole request.
+    """

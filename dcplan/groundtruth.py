@@ -9,8 +9,11 @@ link except the base against the floor plane z = 0 (``floor``). Obstacle-obstacl
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing as mp
 import os
+import signal
+import threading
 import time
 from collections.abc import Iterator
 
@@ -159,7 +162,20 @@ _worker: GroundTruth | None = None
 
 
 def _init_worker(scene: Scene) -> None:
+    """Build the worker's world, in a session of its own.
+
+    Ctrl-C or a SIGTERM sent to the whole process group is the parent's to handle: it terminates
+    the pool in the order that is safe (a worker killed while it holds a queue's lock would hang
+    ``Pool.terminate``) and prints one line. So a worker leaves the group, and it started with
+    SIGINT ignored (:func:`_sigint_ignored`, inherited through exec). SIGTERM keeps its default
+    action from the start: it is how ``Pool.terminate`` stops a worker (no traceback), also one
+    still starting up (ignoring it there would let that worker outlive the terminate and hang it).
+    """
     global _worker
+    with contextlib.suppress(OSError):
+        os.setsid()
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
     quiet_pybullet_import()
     _worker = GroundTruth(scene)
 
@@ -175,6 +191,20 @@ def default_workers() -> int:
         return len(os.sched_getaffinity(0))
     except AttributeError:  # pragma: no cover - non-Linux
         return os.cpu_count() or 1
+
+
+@contextlib.contextmanager
+def _sigint_ignored() -> Iterator[None]:
+    """SIGINT ignored within the block (main thread only: elsewhere signals cannot be set); a
+    process spawned in it starts with SIGINT ignored."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
 
 
 def _chunks(q: NDArray[np.float64], size: int) -> Iterator[NDArray[np.float64]]:
@@ -197,7 +227,8 @@ class LabelPool:
             raise ValueError(f"workers: expected an integer >= 1, got {workers}")
         self.scene = scene
         self.workers = workers
-        self._pool = mp.get_context("spawn").Pool(workers, initializer=_init_worker, initargs=(scene,))
+        with _sigint_ignored():  # see _init_worker
+            self._pool = mp.get_context("spawn").Pool(workers, initializer=_init_worker, initargs=(scene,))
 
     def label(self, q: NDArray[np.float64], progress: bool = False, chunk: int | None = None) -> NDArray[np.bool_]:
         """Ground-truth labels (N,) bool for configurations (N, dof) radians."""
@@ -267,6 +298,7 @@ def label(
     if workers < 1:
         raise ValueError(f"workers: expected an integer >= 1, got {workers}")
     size = chunk or _chunk_size(len(q), workers)
+    workers = min(workers, -(-len(q) // size))  # no more processes than chunks of work
     if workers > 1 and len(q) > size:
         with LabelPool(scene, workers) as pool:
             return pool.label(q, progress=progress, chunk=size)

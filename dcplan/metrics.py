@@ -86,6 +86,10 @@ def inference_timings(model: Any, q: NDArray[np.float64], repeats: int = 5, sing
     configuration at a time, incl. FK, over ``single`` configurations), ``batch`` (N).
     """
     n = len(q)
+    if n == 0:
+        from .errors import ConfigurationError
+
+        raise ConfigurationError("q: expected at least one configuration to time, got none")
     x = model.features(q)
     t_all = time_per_call(lambda: model.score(q), repeats)
     t_nofk = time_per_call(lambda: model.score_features(x), repeats)

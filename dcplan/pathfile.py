@@ -16,7 +16,6 @@ used to find the scene when none is given, and, when the file has no fingerprint
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -26,6 +25,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .errors import DcplanError
+from .readers import FileFormatError, load_json
 from .scene import Scene
 
 
@@ -82,11 +82,12 @@ class PathFile:
 
 
 def _fingerprint_of(name: str) -> str | None:
-    """Fingerprint of the scene a path file names, or None when it cannot be loaded here."""
-    from .scene import load_scene
+    """Fingerprint of the shipped scene a path file names, or None when it is not one (a name read
+    from a file is never taken as a path, so it cannot reach a file outside the shipped scenes)."""
+    from .scene import load_shipped_scene
 
     try:
-        return load_scene(name).fingerprint
+        return load_shipped_scene(name, "<path file>", "scene").fingerprint
     except DcplanError:
         return None
 
@@ -135,15 +136,13 @@ def read_path(path: str | Path) -> PathFile:
     """Read a path file (JSON) without checking it against a scene."""
     path = Path(path)
     try:
-        text = path.read_text()
+        data = load_json(path, "JSON path")
     except FileNotFoundError:
         raise PathFileError(str(path), "no such file") from None
     except OSError as exc:
         raise PathFileError(str(path), f"cannot read ({exc.strerror})") from None
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise PathFileError(str(path), f"not valid JSON ({exc})") from None
+    except FileFormatError as exc:
+        raise PathFileError(str(path), exc.detail) from None
     return parse_path(data, str(path))
 
 

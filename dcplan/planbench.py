@@ -31,10 +31,10 @@ from typing import Any
 
 import numpy as np
 
-from .errors import PlanningError
+from .errors import CollidingEndpointError, PlanningError
 from .files import atomic_write_text
 from .groundtruth import GroundTruth
-from .planning.space import path_length
+from .planning.space import check_seconds, path_length
 from .problems import ProblemSet
 from .scene import Scene
 
@@ -59,6 +59,16 @@ class CheckerEntry:
     def activate(self) -> None:
         if self.threshold is not None:
             self.checker.threshold = self.threshold
+
+
+def _check_request(runs: int, time: float, repair_time: float, repair: bool) -> None:
+    """PlanningError unless the benchmark's numbers are sane: checked before any run, so a bad
+    ``time`` stops the benchmark instead of filling every row with the same failure."""
+    if isinstance(runs, bool) or not isinstance(runs, (int, np.integer)) or runs < 1:
+        raise PlanningError(f"runs: expected an integer >= 1, got {runs!r}")
+    check_seconds(time, "time")
+    if repair:
+        check_seconds(repair_time, "repair_time")
 
 
 def _median(values: list[float]) -> float:
@@ -88,6 +98,7 @@ def run_plan_benchmark(
     """
     from .planning import DEFAULT_VERIFY_FACTOR, JointSpace, load_preset, plan, set_ompl_log_level, verify_and_repair
 
+    _check_request(runs, time, repair_time, repair)
     set_ompl_log_level("error")
     factor = DEFAULT_VERIFY_FACTOR if verify_factor is None else verify_factor
     preset_objs = [load_preset(p) for p in presets]
@@ -163,7 +174,7 @@ def _certified_run(certifier: Any, entry: CheckerEntry, preset: Any, start: Any,
     row = _empty_row(entry, preset, seed)
     try:
         r = certifier.query(start, goal, time=time, seed=seed)
-    except PlanningError:  # ground truth calls the start or goal colliding: a bad problem file
+    except CollidingEndpointError:  # ground truth calls the start or goal colliding: a bad problem file
         row["status"] = "start or goal invalid"
         return row
     g = r.ground_truth_checks
@@ -203,7 +214,7 @@ def _one_run(scene, entry, exact_checker, preset, start, goal, time, seed, gt, r
         if r.exact:
             row["found"] = True
             w = r.waypoints
-    except PlanningError:  # the checker calls the start or the goal (free under ground truth) in collision
+    except CollidingEndpointError:  # the checker calls the start or the goal (free under ground truth) in collision
         row["plan_s"] = _time.perf_counter() - t0
         row["status"] = "start or goal invalid"
     if exact_checker:
@@ -365,6 +376,10 @@ def _plots(out: Path, summary: list[dict[str, Any]], rows: list[dict[str, Any]])
     fig.tight_layout()
     fig.savefig(out / "times.png", dpi=110)
     plt.close(fig)
+
+
+#: What :func:`write_outputs` writes in its folder (besides ``ompl/<checker>.log``), primary first.
+OUTPUT_FILES = ("runs.csv", "paths.jsonl", "summary.json", "summary.md", "success.png", "times.png")
 
 
 def write_outputs(out: Path, scene: Scene, problems: ProblemSet, checkers: list[CheckerEntry], presets: list[Any],

@@ -24,6 +24,7 @@ from numpy.typing import NDArray
 from .errors import DcplanError
 from .files import atomic_write_text
 from .groundtruth import GroundTruth
+from .readers import FileFormatError, load_json
 from .scene import Scene
 
 
@@ -71,11 +72,13 @@ def load_problems(path: str | Path, scene: Scene | None = None) -> ProblemSet:
     """Read a problem file; with ``scene``, check its fingerprint and every pair's length and limits."""
     path = Path(path)
     try:
-        data = json.loads(path.read_text())
+        data = load_json(path, "JSON problem")
     except FileNotFoundError:
         raise ProblemError(f"{path}: no such problem file") from None
-    except (OSError, json.JSONDecodeError) as exc:
-        raise ProblemError(f"{path}: not a readable JSON problem file ({exc})") from None
+    except OSError as exc:
+        raise ProblemError(f"{path}: not a readable JSON problem file ({exc.strerror})") from None
+    except FileFormatError as exc:
+        raise ProblemError(f"{path}: {exc.detail}") from None
     if not isinstance(data, dict) or data.get("format") != "dcplan-problems":
         raise ProblemError(f"{path}: not a dcplan problem file (expected \"format\": \"dcplan-problems\")")
     items = data.get("problems")
@@ -86,21 +89,31 @@ def load_problems(path: str | Path, scene: Scene | None = None) -> ProblemSet:
         goals = np.array([p["goal"] for p in items], dtype=np.float64)
     except (KeyError, TypeError, ValueError) as exc:
         raise ProblemError(f"{path}: problems: every entry needs numeric start and goal lists ({exc})") from None
+    seed = data.get("seed", -1)
+    if isinstance(seed, bool) or not isinstance(seed, int):
+        raise ProblemError(f"{path}: seed: expected an integer, got {seed!r:.60}")
     ps = ProblemSet(
-        str(data.get("scene", "")), str(data.get("fingerprint", "")), starts, goals,
-        int(data.get("seed", -1)), float(data.get("solve_time", float("nan"))),
-        float(data.get("resolution_rad", float("nan"))),
-        tuple(float(p.get("gt_plan_seconds", float("nan"))) for p in items),
+        str(data.get("scene", "")), str(data.get("fingerprint", "")), starts, goals, seed,
+        _number(data, "solve_time", path), _number(data, "resolution_rad", path),
+        tuple(_number(p, "gt_plan_seconds", path, f"problems[{i}].") for i, p in enumerate(items)),
     )
     if scene is not None:
         if ps.fingerprint != scene.fingerprint:
             raise ProblemError(
-                f"{path}: made for scene fingerprint {ps.fingerprint} ({ps.scene}), not for scene "
+                f"{path}: made for scene fingerprint {ps.fingerprint!r:.40} (scene {ps.scene!r:.80}), not for scene "
                 f"{scene.name!r} (fingerprint {scene.fingerprint})"
             )
         scene.validate_configurations(starts, f"{path}: problems[].start")
         scene.validate_configurations(goals, f"{path}: problems[].goal")
     return ps
+
+
+def _number(data: dict[str, Any], key: str, path: Path, where: str = "") -> float:
+    """``data[key]`` as a float (NaN when absent: unknown); ProblemError unless a number."""
+    v = data.get(key, float("nan"))
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise ProblemError(f"{path}: {where}{key}: expected a number, got {v!r:.60}")
+    return float(v)
 
 
 def make_problems(

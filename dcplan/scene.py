@@ -22,6 +22,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -32,11 +33,28 @@ from numpy.typing import NDArray
 
 from .errors import DcplanError, SceneError
 from .files import atomic_write_bytes
+from .readers import FileFormatError, load_yaml
+from .resources import shipped_dir
 from .urdf import load_chain
 
 DEFAULT_URDF = "kuka_iiwa/model.urdf"
-SCENES_DIR = Path(__file__).resolve().parent.parent / "scenes"
+SCENES_DIR = shipped_dir("scenes")
+#: A shipped scene's short name (``demo``, ``paper/pareto-0``): the shipped files' names, so a
+#: short name can hold no ``..``, no absolute path, no control character, and stays in SCENES_DIR.
+SCENE_NAME = re.compile(r"[a-z0-9_-]+(?:/[a-z0-9_-]+)*")
+SCENE_NAME_RULE = "expected a short name like paper/pareto-0: [a-z0-9_-] parts joined by '/'"
 SHAPES = ("box", "sphere")
+#: Bounds of a scene's geometry, metres. The shipped scenes and the generator use obstacles of
+#: 0.1 m within 2 m of the origin and arm bases within 1.5 m of it; the bounds leave a wide margin
+#: and stay where PyBullet was checked to label correctly (spheres and boxes of 100 and 1000 m
+#: make every sample collide; the demo scene moved by 1e5 m gives the same labels), while huge
+#: sizes, which it labels wrongly, are refused (a 1e16 m box around the demo arms left 0.25 % of
+#: samples free; issue 14 saw 15-48 % in collision for sizes of 1e15 m and more).
+MAX_SIZE = 100.0  # a half extent or a radius
+MAX_POSITION = 1000.0  # any coordinate of an obstacle's position or an arm's base
+#: Joint limits, radians: a revolute joint's range beyond a few turns means nothing, and limits
+#: near 1e308 make uniform samples overflow to inf.
+MAX_JOINT_LIMIT = 100.0
 
 
 @dataclass(frozen=True)
@@ -197,20 +215,26 @@ class _Reader:
                 raise self.fail(f"{path}.{key}" if path else key, "missing required key")
         return value
 
-    def number(self, value: Any, path: str, positive: bool = False) -> float:
+    def number(self, value: Any, path: str, positive: bool = False, bound: float | None = None,
+               unit: str = "m") -> float:
+        """A finite number; ``positive``: a size in (0, bound]; else, with ``bound``, in [-bound, bound]."""
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise self.fail(path, f"expected a number, got {value!r}")
         v = float(value)
         if not math.isfinite(v):
             raise self.fail(path, f"expected a finite number, got {value!r}")
-        if positive and v <= 0:
-            raise self.fail(path, f"expected a positive size in metres, got {value!r}")
+        if positive and (v <= 0 or (bound is not None and v > bound)):
+            upto = "" if bound is None else f" up to {bound:g}"
+            raise self.fail(path, f"expected a positive size in metres{upto}, got {value!r}")
+        if not positive and bound is not None and abs(v) > bound:
+            raise self.fail(path, f"expected a value in [-{bound:g}, {bound:g}] {unit}, got {value!r}")
         return v
 
-    def vector(self, value: Any, path: str, n: int, positive: bool = False) -> tuple[float, ...]:
+    def vector(self, value: Any, path: str, n: int, positive: bool = False, bound: float | None = None,
+               unit: str = "m") -> tuple[float, ...]:
         if not isinstance(value, (list, tuple)) or len(value) != n:
             raise self.fail(path, f"expected a list of {n} numbers, got {value!r}")
-        return tuple(self.number(v, f"{path}[{i}]", positive) for i, v in enumerate(value))
+        return tuple(self.number(v, f"{path}[{i}]", positive, bound, unit) for i, v in enumerate(value))
 
     def boolean(self, value: Any, path: str) -> bool:
         if not isinstance(value, bool):
@@ -243,7 +267,8 @@ def scene_from_dict(data: Any, source: str = "<dict>") -> Scene:
         limits_raw = r.sequence(robot_raw["joint_limits"], "robot.joint_limits")
         if len(limits_raw) != chain.dof:
             raise r.fail("robot.joint_limits", f"expected {chain.dof} [lower, upper] pairs (one per joint of {urdf}), got {len(limits_raw)}")
-        limits = tuple(r.vector(v, f"robot.joint_limits[{i}]", 2) for i, v in enumerate(limits_raw))
+        limits = tuple(r.vector(v, f"robot.joint_limits[{i}]", 2, bound=MAX_JOINT_LIMIT, unit="rad")
+                       for i, v in enumerate(limits_raw))
         for i, (lo, hi) in enumerate(limits):
             if not lo < hi:
                 raise r.fail(f"robot.joint_limits[{i}]", f"expected lower < upper, got [{lo}, {hi}]")
@@ -257,7 +282,7 @@ def scene_from_dict(data: Any, source: str = "<dict>") -> Scene:
     arms = []
     for i, a in enumerate(arms_raw):
         m = r.mapping(a, f"arms[{i}]", {"base", "yaw"}, {"base"})
-        arms.append(Arm(r.vector(m["base"], f"arms[{i}].base", 3), r.number(m.get("yaw", 0.0), f"arms[{i}].yaw")))  # type: ignore[arg-type]
+        arms.append(Arm(r.vector(m["base"], f"arms[{i}].base", 3, bound=MAX_POSITION), r.number(m.get("yaw", 0.0), f"arms[{i}].yaw")))  # type: ignore[arg-type]
 
     obstacles = []
     for i, o in enumerate(r.sequence(top.get("obstacles", []) or [], "obstacles")):
@@ -266,7 +291,7 @@ def scene_from_dict(data: Any, source: str = "<dict>") -> Scene:
         shape = m["shape"]
         if shape not in SHAPES:
             raise r.fail(f"{p}.shape", f"unknown shape {shape!r}; expected one of {list(SHAPES)}")
-        position = r.vector(m["position"], f"{p}.position", 3)
+        position = r.vector(m["position"], f"{p}.position", 3, bound=MAX_POSITION)
         quat = r.vector(m.get("orientation", [0, 0, 0, 1]), f"{p}.orientation", 4)
         norm = math.sqrt(sum(v * v for v in quat))
         if abs(norm - 1.0) > 1e-6:
@@ -276,13 +301,13 @@ def scene_from_dict(data: Any, source: str = "<dict>") -> Scene:
                 raise r.fail(f"{p}.radius", "a box takes half_extents, not radius")
             if "half_extents" not in m:
                 raise r.fail(f"{p}.half_extents", "missing required key for a box")
-            obstacles.append(Obstacle("box", position, quat, half_extents=r.vector(m["half_extents"], f"{p}.half_extents", 3, positive=True)))  # type: ignore[arg-type]
+            obstacles.append(Obstacle("box", position, quat, half_extents=r.vector(m["half_extents"], f"{p}.half_extents", 3, positive=True, bound=MAX_SIZE)))  # type: ignore[arg-type]
         else:
             if "half_extents" in m:
                 raise r.fail(f"{p}.half_extents", "a sphere takes radius, not half_extents")
             if "radius" not in m:
                 raise r.fail(f"{p}.radius", "missing required key for a sphere")
-            obstacles.append(Obstacle("sphere", position, quat, radius=r.number(m["radius"], f"{p}.radius", positive=True)))  # type: ignore[arg-type]
+            obstacles.append(Obstacle("sphere", position, quat, radius=r.number(m["radius"], f"{p}.radius", positive=True, bound=MAX_SIZE)))  # type: ignore[arg-type]
 
     rules_raw = r.mapping(top.get("collision", {}) or {}, "collision", {"self_collision", "floor"}, set())
     rules = CollisionRules(
@@ -334,17 +359,37 @@ def save_scene(scene: Scene, path: str | Path) -> None:
 
 
 def resolve_scene(name_or_path: str | Path) -> Path:
-    """Path of a scene given a file path or a short name such as ``paper/pareto-0`` or ``demo``."""
+    """Path of a scene given a file path or a short name such as ``paper/pareto-0`` or ``demo``.
+
+    A YAML file name or an existing path is taken as the user's own file; anything else must be a
+    shipped scene's short name (see :func:`shipped_scene_path`).
+    """
     p = Path(name_or_path)
-    if p.suffix in (".yaml", ".yml") or p.exists():
+    if str(name_or_path) and (p.suffix in (".yaml", ".yml") or p.exists()):
         if not p.exists():
             raise SceneError(str(p), "", "no such file")
         return p
-    candidate = SCENES_DIR / f"{name_or_path}.yaml"
-    if candidate.exists():
+    return shipped_scene_path(str(name_or_path))
+
+
+def shipped_scene_path(name: Any, source: str = "", field: str = "") -> Path:
+    """The file of the shipped scene ``name``, a short name (:data:`SCENE_NAME`), inside ``SCENES_DIR``.
+
+    Never a path: ``..``, absolute names, empty names and control characters are refused, so a
+    name read from a file (``field`` of ``source``: a model header, a path file, a sweep spec)
+    cannot reach a file outside the shipped scenes. Raises SceneError naming where the name came from.
+    """
+    if not isinstance(name, str) or not SCENE_NAME.fullmatch(name):
+        if source:
+            raise SceneError(source, field, f"{name!r:.80} is not a shipped scene name ({SCENE_NAME_RULE})")
+        raise SceneError(f"{name!r:.80}", "", f"not a scene file (no such file) and not a shipped scene name ({SCENE_NAME_RULE})")
+    candidate = SCENES_DIR / f"{name}.yaml"
+    if candidate.is_file() and candidate.resolve().is_relative_to(SCENES_DIR.resolve()):
         return candidate
     known = ", ".join(list_scenes()[:8])
-    raise SceneError(str(name_or_path), "", f"unknown scene name (not a file, not under {SCENES_DIR}); known names include: {known} ...")
+    if source:
+        raise SceneError(source, field, f"{name!r} is not a shipped scene (under {SCENES_DIR}); known names include: {known} ...")
+    raise SceneError(name, "", f"unknown scene name (not a file, not under {SCENES_DIR}); known names include: {known} ...")
 
 
 def list_scenes() -> list[str]:
@@ -354,13 +399,18 @@ def list_scenes() -> list[str]:
     return sorted(str(p.relative_to(SCENES_DIR).with_suffix("")) for p in SCENES_DIR.rglob("*.yaml"))
 
 
+def load_shipped_scene(name: Any, source: str, field: str) -> Scene:
+    """Load the shipped scene that ``field`` of file ``source`` names: a short name, never a path."""
+    return load_scene(shipped_scene_path(name, source, field))
+
+
 def load_scene(name_or_path: str | Path) -> Scene:
     """Load and validate a scene from a YAML file or a shipped short name; raise SceneError if bad."""
     path = resolve_scene(name_or_path)
     try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        raise SceneError(str(path), "", f"not valid YAML ({exc})") from None
+        data = load_yaml(path, "YAML scene")
+    except FileFormatError as exc:
+        raise SceneError(str(path), "", exc.detail) from None
     except OSError as exc:
         raise SceneError(str(path), "", f"cannot read ({exc.strerror})") from None
     return scene_from_dict(data, str(path))

@@ -16,18 +16,22 @@ viewer's JavaScript is inlined, the commands are embedded, no server is started)
 :class:`Viewer` / :func:`serve` show a drawing through a local meshcat server on 127.0.0.1.
 
 meshcat is imported only inside the functions that need it, so importing this module starts
-nothing. meshcat 0.3.2's ``Visualizer.close`` is broken: :meth:`Viewer.close` terminates the
-server process itself.
+nothing. The server :class:`Viewer` starts is :mod:`dcplan.meshcat_server` (meshcat's web server
+listens on every interface; ours on 127.0.0.1 only), and :meth:`Viewer.close` terminates it
+(meshcat 0.3.2's ``Visualizer.close`` is broken).
 """
 
 from __future__ import annotations
 
+import atexit
 import base64
 import contextlib
 import io
 import json
+import os
 import signal
 import subprocess
+import sys
 import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
@@ -74,6 +78,10 @@ class Drawing:
         colliding: (F, arms, links) bool, links in collision under ground truth (all False when
             collisions were not checked); link 0 is the base.
         fps: animation frames per second.
+        coarsened_from: 0, or the number of waypoints of a path too long to show them all: the
+            frames are then an even sample of the waypoints, ``waypoint_frames`` maps each
+            waypoint to the frame standing for it, and a frame's ``colliding`` is what ground
+            truth says of any of the waypoints it stands for.
     """
 
     scene: Scene
@@ -82,6 +90,7 @@ class Drawing:
     waypoint_frames: NDArray[np.int64]
     colliding: NDArray[np.bool_]
     fps: float
+    coarsened_from: int = 0
 
     @property
     def animated(self) -> bool:
@@ -110,6 +119,7 @@ class Drawing:
             "duration": self.duration,
             "waypoint_frames": self.waypoint_frames.tolist(),
             "colliding_frames": self.colliding_frames.tolist(),
+            "coarsened_from": self.coarsened_from,
         }
 
 
@@ -132,15 +142,21 @@ def interpolate(
 
     Each segment is cut into the fewest equal pieces in which no joint moves more than ``step``
     radians; the waypoints themselves are frames. When that would exceed ``max_frames``, the
-    step grows until it fits. Returns the frames and the (K,) frame index of each waypoint.
+    step grows until it fits. When the waypoints alone are more than ``max_frames`` (a long
+    path), the frames are an even sample of the waypoints (the first and last included) and each
+    waypoint's index is that of the frame standing for it (the last sampled one at or before
+    it), see :func:`coarse_frames`. Returns the frames and the (K,) frame index of each waypoint.
     """
     w = np.asarray(waypoints, dtype=np.float64)
     if w.ndim != 2 or len(w) == 0:
         raise ValueError(f"waypoints: expected shape (K, dof) with K >= 1, got {w.shape}")
     if not step > 0:
         raise ValueError(f"step: expected a positive angle in radians, got {step!r}")
-    if max_frames < len(w):
-        raise ValueError(f"max_frames: expected at least one frame per waypoint ({len(w)}), got {max_frames}")
+    if max_frames < 2:
+        raise ValueError(f"max_frames: expected at least 2 frames, got {max_frames}")
+    if len(w) > max_frames:
+        keep = coarse_frames(len(w), max_frames)
+        return w[keep], np.searchsorted(keep, np.arange(len(w)), side="right").astype(np.int64) - 1
     if len(w) == 1:
         return w.copy(), np.zeros(1, dtype=np.int64)
     span = np.abs(np.diff(w, axis=0)).max(axis=1)  # (K-1,) largest joint move per segment
@@ -157,6 +173,12 @@ def interpolate(
     frames = np.concatenate(parts)
     index = np.concatenate([[0], np.cumsum(pieces)]).astype(np.int64)
     return frames, index
+
+
+def coarse_frames(n_waypoints: int, max_frames: int) -> NDArray[np.int64]:
+    """Indices (F,) increasing, F <= max_frames, of the waypoints a long path's animation shows:
+    evenly spaced, the first and the last included."""
+    return np.unique(np.round(np.linspace(0, n_waypoints - 1, min(n_waypoints, max_frames))).astype(np.int64))
 
 
 def link_collisions(scene: Scene, frames: NDArray[np.float64]) -> NDArray[np.bool_]:
@@ -335,7 +357,10 @@ def draw(
         fps: animation frames per second.
         trace: draw each arm's flange trace as a line (only for a path with K >= 2).
         collisions: check every frame with ground truth and draw colliding links red.
-        max_frames: upper bound on frames; a longer path is interpolated more coarsely.
+        max_frames: upper bound on frames; a longer path is interpolated more coarsely, and a
+            path of more waypoints than that is shown by an even sample of them (see
+            :func:`interpolate`; ``Drawing.coarse``), each of its frames drawn red where any
+            waypoint it stands for collides.
 
     Raises:
         ConfigurationError: waypoints of the wrong shape or outside the joint limits.
@@ -354,9 +379,14 @@ def draw(
     chain = load_chain(scene.robot.urdf)
     n_links = len(chain.links)
     poses = Kinematics(scene).link_poses(frames)  # (F, A, L, 4, 4)
-    colliding = (
-        link_collisions(scene, frames) if collisions else np.zeros((n_frames, len(scene.arms), n_links), dtype=bool)
-    )
+    coarse = n_frames < len(w)  # a long path: the frames are a sample of its waypoints
+    if not collisions:
+        colliding = np.zeros((n_frames, len(scene.arms), n_links), dtype=bool)
+    elif coarse:  # every waypoint is checked; a frame is red where a waypoint it stands for collides
+        keep = np.flatnonzero(np.diff(waypoint_frames, prepend=-1))  # first waypoint of each frame
+        colliding = np.logical_or.reduceat(link_collisions(scene, w), keep, axis=0)
+    else:
+        colliding = link_collisions(scene, frames)
 
     rec = _Recorder()
     bg = [float(c) for c in BACKGROUND_RGB]
@@ -429,7 +459,7 @@ def draw(
             rec.set_line(rec.path("traces", f"arm_{a}"), flange, arm_color(a))
     if animated:
         rec.set_animation(animation, play=True, repetitions=1)
-    return Drawing(scene, tuple(rec.commands), frames, waypoint_frames, colliding, float(fps))
+    return Drawing(scene, tuple(rec.commands), frames, waypoint_frames, colliding, float(fps), len(w) if coarse else 0)
 
 
 # --------------------------------------------------------------------------- static HTML
@@ -477,6 +507,8 @@ def html(drawing: Drawing) -> str:
              f"{len(drawing.scene.obstacles)} obstacles"
     if drawing.animated:
         legend += f" &middot; {len(drawing.frames)} frames, {drawing.duration:.1f} s"
+        if drawing.coarsened_from:
+            legend += f" (coarsened: {len(drawing.frames)} of {drawing.coarsened_from} waypoints shown)"
         legend += f" &middot; <span style='color:#d00'>red</span>: in collision in {n_hit} frames" if n_hit else \
                   " &middot; collision-free under ground truth"
     packed, meshes = _packed(drawing)
@@ -581,6 +613,26 @@ def _probe(zmq_url: str, timeout_s: float = 3.0) -> str:
         sock.close()
 
 
+def _start_server() -> tuple[subprocess.Popen[bytes], str]:
+    """Start :mod:`dcplan.meshcat_server` (web, WebSocket and zmq on 127.0.0.1 only); return the
+    process and its zmq URL. Raise DcplanError if it exits before saying where it listens."""
+    env = dict(os.environ)
+    root = str(Path(__file__).resolve().parent.parent)  # where this dcplan package is importable
+    env["PYTHONPATH"] = os.pathsep.join([root, env["PYTHONPATH"]]) if env.get("PYTHONPATH") else root
+    # stderr (a line per browser connection) is not read: a pipe would fill and stall the server.
+    proc = subprocess.Popen([sys.executable, "-u", "-m", "dcplan.meshcat_server"], stdout=subprocess.PIPE,
+                            stderr=subprocess.DEVNULL, env=env, start_new_session=True)
+    assert proc.stdout is not None
+    for raw in proc.stdout:
+        line = raw.decode("utf-8", "replace").strip()
+        if line.startswith("zmq_url="):
+            proc.stdout.readline()  # web_url=...; the viewer asks the server for it
+            return proc, line.partition("=")[2]
+    proc.wait()
+    proc.stdout.close()
+    raise DcplanError(f"the meshcat server exited at start with status {proc.returncode}")
+
+
 class Viewer:
     """A meshcat server on 127.0.0.1 (started here, or an existing one) that shows drawings.
 
@@ -593,14 +645,21 @@ class Viewer:
         _load_meshcat()
         import meshcat
 
+        self._closed = False
+        self.server_proc: subprocess.Popen[bytes] | None = None
         if zmq_url is not None:
             _probe(zmq_url)
-        with contextlib.redirect_stdout(io.StringIO()):  # meshcat prints the URL itself
-            self._vis = meshcat.Visualizer(zmq_url=zmq_url)
-        self.server_proc = self._vis.window.server_proc
+        else:  # our server, not meshcat's: meshcat's web server listens on every interface
+            self.server_proc, zmq_url = _start_server()
+            atexit.register(self.close)
+        try:
+            with contextlib.redirect_stdout(io.StringIO()):  # meshcat prints the URL itself
+                self._vis = meshcat.Visualizer(zmq_url=zmq_url)
+        except BaseException:
+            self.close()
+            raise
         self.zmq_url: str = self._vis.window.zmq_url
         self.url: str = self._vis.url()
-        self._closed = False
 
     @property
     def owns_server(self) -> bool:
@@ -626,6 +685,7 @@ class Viewer:
         if self._closed:
             return
         self._closed = True
+        atexit.unregister(self.close)
         with contextlib.suppress(Exception):
             self._vis.window.zmq_socket.close(linger=0)
         proc = self.server_proc
@@ -688,6 +748,9 @@ def serve(
         try:  # from here on, Ctrl-C (or SIGTERM) is the normal way out
             where = f"meshcat server pid {viewer.server_pid}" if viewer.owns_server else f"attached to {viewer.zmq_url}"
             log(f"viewing {scene.name} at {viewer.url}  ({where}, zmq {viewer.zmq_url}); Ctrl-C to stop")
+            if drawing.coarsened_from:
+                log(f"  the path's {drawing.coarsened_from} waypoints are shown by {len(drawing.frames)} frames, "
+                    "an even sample (a frame is red if any waypoint it stands for collides)")
             if open_browser:
                 import webbrowser
 

@@ -47,4 +47,4 @@ def test_errors_are_one_line(tmp_path):
     assert not (tmp_path / "x.npz").exists()
     r = subprocess.run([sys.executable, "-m", "dcplan.cli", "data", "--scene", "demo", "-n", "-5", "-o",
                         str(tmp_path / "x.npz")], capture_output=True, text=True)
-    assert r.returncode == 2 and "expected a non-negative integer" in r.stderr
+    assert r.returncode == 2 and "expected a positive integer" in r.stderr

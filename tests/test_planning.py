@@ -96,7 +96,7 @@ def test_preset_errors(tmp_path):
     with pytest.raises(PlanningError, match=r"planner_configs.P.max_nearest_neighbors: expected an integer"):
         load_preset(f)
     f.write_text("planner_configs:\n  P:\n    type: geometric::PRM\n    longest_valid_segment_fraction: 0\n")
-    with pytest.raises(PlanningError, match=r"P.longest_valid_segment_fraction: expected a number in \(0, 1\]"):
+    with pytest.raises(PlanningError, match=r"P.longest_valid_segment_fraction: expected a number in \[0.0001, 1\)"):
         load_preset(f)
     with pytest.raises(PlanningError, match="unknown preset 'Nope'; shipped presets: .*RRTConnect"):
         load_preset("Nope")

@@ -77,7 +77,7 @@ def test_bad_specs(tmp_path, tiny_spec):
     bad(lambda d: d["profiles"]["quick"].update(scenes=["paper/nothing-*"]), r"scenes\[0\]: pattern 'paper/nothing-\*' matches no")
     bad(lambda d: d["profiles"]["quick"]["models"].update(svm={}), r"models.svm: unknown model kind")
     bad(lambda d: d["profiles"]["quick"]["models"]["deepcollide"].update(depth=[3]), r"models.deepcollide.depth")
-    bad(lambda d: d["profiles"]["quick"].update(train_sizes=[-5]), r"train_sizes\[0\]: expected an integer >= 10")
+    bad(lambda d: d["profiles"]["quick"].update(train_sizes=[-5]), r"train_sizes\[0\]: expected an integer in \[10, ")
     with pytest.raises(SpecError, match="no profile 'huge'"):
         load_spec(tiny_spec, "huge")
 

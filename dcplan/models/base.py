@@ -36,6 +36,7 @@ from numpy.typing import NDArray
 from ..errors import ConfigurationError, ModelError
 from ..files import atomic_write_bytes
 from ..kinematics import Kinematics
+from ..readers import FileFormatError, parse_json
 from ..scene import Scene
 
 FORMAT = "dcplan-model"
@@ -77,14 +78,41 @@ def _coerce(name: str, value: Any, typ: Any, owner: str) -> Any:
         if typ is float:
             if isinstance(value, (bool, np.bool_)):
                 raise ValueError(value)
-            return float(value)
+            f = float(value)
+            if not np.isfinite(f):  # NaN or inf in a setting trains a model that answers nothing
+                raise ModelError(f"{owner} hyperparameter {name}: expected a finite number, got {value!r}")
+            return f
         if typ is str:
             return str(value)
-    except (TypeError, ValueError):
+    except ModelError:
+        raise
+    except (TypeError, ValueError, OverflowError):
         raise ModelError(
             f"{owner} hyperparameter {name}: expected {typ.__name__}, got {value!r}"
         ) from None
     return value
+
+
+def check_bounds(owner: str, hp: Any, bounds: dict[str, tuple[float, float]]) -> None:
+    """ModelError naming the first setting of ``hp`` outside its closed range ``bounds[name]``."""
+    def text(x: float) -> str:
+        return str(int(x)) if float(x).is_integer() else f"{x:g}"
+
+    for name, (lo, hi) in bounds.items():
+        v = getattr(hp, name)
+        if not lo <= v <= hi:
+            raise ModelError(f"{owner} hyperparameter {name}: expected a value in [{text(lo)}, {text(hi)}], got {v!r}")
+
+
+def check_threshold(value: Any, name: str = "threshold") -> float:
+    """``value`` as a finite float; ModelError otherwise. A NaN threshold would make
+    ``score > threshold`` False everywhere: a checker that calls every state free."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ModelError(f"{name}: expected a finite number, got {value!r}")
+    v = float(value)
+    if not np.isfinite(v):
+        raise ModelError(f"{name}: expected a finite number, got {value!r}")
+    return v
 
 
 def make_hyperparameters(cls: type[Any], values: dict[str, Any], owner: str) -> Any:
@@ -130,13 +158,22 @@ class CollisionModel(ABC):
         if not isinstance(scene, Scene):
             raise TypeError(f"scene: expected a dcplan Scene, got {type(scene).__name__}")
         self.scene = scene
-        self.threshold = float(threshold)
+        self.threshold = threshold
         self.hp = make_hyperparameters(self.Hyperparameters, hyperparameters, self.kind)
         self.kinematics = Kinematics(scene)
         self.training_summary_: dict[str, Any] = {}
         self._fitted = False
 
     # ----------------------------------------------------------------- public API
+
+    @property
+    def threshold(self) -> float:
+        """Decision threshold, a finite number: ``score > threshold`` means collision."""
+        return self._threshold
+
+    @threshold.setter
+    def threshold(self, value: Any) -> None:
+        self._threshold = check_threshold(value)
 
     @property
     def hyperparameters(self) -> dict[str, Any]:
@@ -277,6 +314,11 @@ class CollisionModel(ABC):
     def _tensors(self) -> dict[str, NDArray[Any]]:
         """The learned state as named numpy arrays (saved with safetensors)."""
 
+    def _expected_tensors(self) -> dict[str, tuple[int | None, ...]] | None:
+        """Shapes the model file's tensors must have for these hyperparameters (None in a shape:
+        any length), computed without allocating them; None: :meth:`_load_tensors` checks."""
+        return None
+
     @abstractmethod
     def _load_tensors(self, tensors: dict[str, NDArray[Any]], header: dict[str, Any], path: str) -> None:
         """Restore the learned state; raise ModelError naming ``path`` if tensors are wrong."""
@@ -338,27 +380,65 @@ def _read(path: Path, tensors: bool) -> tuple[dict[str, Any], dict[str, NDArray[
     try:
         with safe_open(str(path), framework="numpy") as fh:
             meta = fh.metadata() or {}
-            arrays = {k: fh.get_tensor(k) for k in fh.keys()} if tensors else {}  # noqa: SIM118
+            if tensors:
+                arrays = {k: fh.get_tensor(k) for k in fh.keys()}  # noqa: SIM118
+            else:  # shapes only (what the header is checked against before anything is allocated)
+                arrays = {k: _Shape(tuple(fh.get_slice(k).get_shape())) for k in fh.keys()}  # noqa: SIM118
     except ModelError:
         raise
     except Exception as exc:  # noqa: BLE001  (safetensors raises its own error types, and OSError)
         raise ModelError(
-            f"{path}: not a readable model file (expected a dcplan safetensors model: {exc})"
+            f"{path}: not a readable model file (expected a dcplan safetensors model: {' '.join(str(exc).split())})"
         ) from None
     if HEADER_KEY not in meta:
         raise ModelError(f"{path}: not a dcplan model (safetensors file without a {HEADER_KEY!r} header)")
     try:
-        header = json.loads(meta[HEADER_KEY])
-    except json.JSONDecodeError as exc:
-        raise ModelError(f"{path}: model header is not valid JSON ({exc})") from None
+        header = parse_json(meta[HEADER_KEY])
+    except FileFormatError as exc:
+        raise ModelError(f"{path}: model header is {exc.detail}") from None
     if not isinstance(header, dict) or header.get("format") != FORMAT:
         raise ModelError(f"{path}: not a dcplan model (header format is not {FORMAT!r})")
     if header.get("version") != VERSION:
-        raise ModelError(f"{path}: model format version {header.get('version')!r}, expected {VERSION}")
-    for key in ("kind", "hyperparameters", "threshold", "features", "scene"):
-        if key not in header:
-            raise ModelError(f"{path}: model header lacks field {key!r}")
+        raise ModelError(f"{path}: model format version {header.get('version')!r:.40}, expected {VERSION}")
+    _check_header(header, path)
     return header, arrays
+
+
+@dataclasses.dataclass(frozen=True)
+class _Shape:
+    """A tensor's shape without its data (what :func:`require_tensors` reads)."""
+
+    shape: tuple[int, ...]
+
+
+#: Header fields and their JSON types; ``training`` may also be null or absent.
+HEADER_FIELDS: dict[str, type] = {"kind": str, "hyperparameters": dict, "threshold": float, "features": dict,
+                                  "scene": dict, "training": dict}
+
+
+def _check_header(header: dict[str, Any], path: Path) -> None:
+    """ModelError naming ``path`` and the field unless the header's fields have their types."""
+    for key, typ in HEADER_FIELDS.items():
+        if key not in header:
+            if key == "training":
+                continue
+            raise ModelError(f"{path}: model header lacks field {key!r}")
+        v = header[key]
+        if key == "training" and v is None:
+            continue
+        if typ is float:
+            ok = not isinstance(v, bool) and isinstance(v, (int, float)) and np.isfinite(v)
+            want = "a finite number"
+        else:
+            ok, want = isinstance(v, typ), {str: "a string", dict: "an object"}[typ]
+        if not ok:
+            raise ModelError(f"{path}: model header field {key}: expected {want}, got {v!r:.60}")
+    for key, sub, typ in (("scene", "name", str), ("scene", "fingerprint", str), ("features", "type", str),
+                          ("features", "n_features", int)):
+        v = header[key].get(sub)
+        if isinstance(v, bool) or not isinstance(v, typ):
+            want = "a string" if typ is str else "an integer"
+            raise ModelError(f"{path}: model header field {key}.{sub}: expected {want}, got {v!r:.60}")
 
 
 def load_model(path: str | Path, scene: Scene | str | Path) -> CollisionModel:
@@ -374,25 +454,23 @@ def load_model(path: str | Path, scene: Scene | str | Path) -> CollisionModel:
 
         scene = load_scene(scene)
     path = Path(path)
-    header, tensors = _read(path, tensors=True)
+    header, shapes = _read(path, tensors=False)
     kind = header["kind"]
     if kind not in MODEL_KINDS:
         raise ModelError(f"{path}: unknown model kind {kind!r}; known: {', '.join(sorted(MODEL_KINDS))}")
-    fp = header["scene"].get("fingerprint") if isinstance(header["scene"], dict) else None
+    fp = header["scene"]["fingerprint"]
     if fp != scene.fingerprint:
         raise ModelError(
             f"{path}: model was fitted on scene {header['scene'].get('name', '?')!r} (fingerprint {fp}), "
             f"expected scene {scene.name!r} (fingerprint {scene.fingerprint})"
         )
     feats = header["features"]
-    if not isinstance(feats, dict) or feats.get("type") != FEATURES:
-        raise ModelError(f"{path}: features {feats!r}: expected type {FEATURES!r}")
+    if feats["type"] != FEATURES:
+        raise ModelError(f"{path}: features {feats!r:.80}: expected type {FEATURES!r}")
     cls = MODEL_KINDS[kind]
     hp = header["hyperparameters"]
-    if not isinstance(hp, dict):
-        raise ModelError(f"{path}: field hyperparameters: expected an object")
     try:
-        model = cls(scene, threshold=float(header["threshold"]), **hp)
+        model = cls(scene, threshold=header["threshold"], **hp)
     except (TypeError, ValueError) as exc:
         if isinstance(exc, ModelError):
             raise ModelError(f"{path}: {exc}") from None
@@ -401,6 +479,10 @@ def load_model(path: str | Path, scene: Scene | str | Path) -> CollisionModel:
         raise ModelError(
             f"{path}: model has {feats.get('n_features')} features, scene {scene.name!r} gives {model.n_features}"
         )
+    expected = model._expected_tensors()
+    if expected is not None:  # shapes from the header, checked before the file's tensors are read
+        require_tensors(shapes, expected, str(path))  # type: ignore[arg-type]
+    _, tensors = _read(path, tensors=True)
     model._load_tensors(tensors, header, str(path))
     model.training_summary_ = dict(header.get("training") or {})
     model._fitted = True

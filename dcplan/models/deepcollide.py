@@ -36,7 +36,7 @@ from numpy.typing import NDArray
 from torch import nn
 
 from ..errors import ModelError
-from .base import CollisionModel, require_tensors
+from .base import CollisionModel, check_bounds, require_tensors
 
 CHUNK = 8192  # configurations per inference chunk (bounds memory)
 #: A fast DeepCollide setting for planning (the rest as the paper's): measured on paper/pareto-0
@@ -88,6 +88,18 @@ class DeepCollideHyperparameters:
         for name, ok, expected in checks:
             if not ok:
                 raise ModelError(f"{owner} hyperparameter {name}: expected {expected}, got {getattr(self, name)!r}")
+        check_bounds(owner, self, DEEPCOLLIDE_BOUNDS)
+
+
+#: Upper bounds of the settings, checked before anything is allocated. Far above any useful value
+#: (paper: L 12, width 256, 50 epochs, lr 1e-3, sigma 1 /m for features of a few metres), low
+#: enough that a typo (``width=1e9``, ``threads=1e12``) is refused instead of exhausting memory,
+#: overflowing torch or training a network whose encoding only aliases (sigma L x >> 1e4 rad).
+DEEPCOLLIDE_BOUNDS: dict[str, tuple[float, float]] = {
+    "L": (1, 64), "sigma": (0, 1e3), "beta": (0, 1e6), "width": (1, 4096), "epochs": (1, 100_000),
+    "batch_size": (2, 1 << 20), "lr": (0, 1.0), "weight_decay": (0, 1.0), "patience": (0, 100_000),
+    "threads": (-1, 1024), "seed": (0, 2**32 - 1),
+}
 
 
 def auto_threads() -> int:
@@ -431,6 +443,12 @@ class DeepCollide(CollisionModel):
     def _tensors(self) -> dict[str, NDArray[Any]]:
         assert self.net_ is not None
         return {k: v.detach().cpu().numpy() for k, v in self.net_.state_dict().items()}
+
+    def _expected_tensors(self) -> dict[str, tuple[int | None, ...]]:
+        """The state dict's shapes, from a network on torch's meta device (nothing allocated)."""
+        with torch.device("meta"):
+            net = self._new_net()
+        return {k: tuple(v.shape) for k, v in net.state_dict().items()}
 
     def _load_tensors(self, tensors: dict[str, NDArray[Any]], header: dict[str, Any], path: str) -> None:
         net = self._new_net()

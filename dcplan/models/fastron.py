@@ -37,7 +37,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import ModelError
-from .base import CollisionModel, require_tensors
+from .base import CollisionModel, check_bounds, require_tensors
 
 Labeller = Callable[[NDArray[np.float64]], NDArray[np.bool_]]
 CHUNK = 2048  # query rows per kernel block in batched scoring
@@ -303,6 +303,18 @@ class FastronHyperparameters:
         for name, ok, expected in checks:
             if not ok:
                 raise ModelError(f"{owner} hyperparameter {name}: expected {expected}, got {getattr(self, name)!r}")
+        check_bounds(owner, self, FASTRON_BOUNDS)
+
+
+#: Upper bounds of the settings, checked before anything is allocated: far above any useful value
+#: (defaults gamma 10, beta 100, 5000 updates, 3000 support points; joint ranges are ~6 rad, so
+#: sigma beyond 10 rad is uniform sampling), low enough that a typo is refused instead of
+#: allocating ``allowance`` x dof or ``max_support_points`` arrays without end.
+FASTRON_BOUNDS: dict[str, tuple[float, float]] = {
+    "gamma": (0, 1e6), "beta": (0, 1e9), "max_updates": (1, 10**8), "max_support_points": (1, 10**7),
+    "active_rounds": (0, 10_000), "allowance": (0, 10**7), "kNS": (0, 10_000), "sigma": (0, 10.0),
+    "seed": (0, 2**32 - 1),
+}
 
 
 class FastronFK(CollisionModel):
@@ -407,6 +419,9 @@ class FastronFK(CollisionModel):
         k.alpha_ = np.array(tensors["alpha"], dtype=np.float64)
         k.support_labels_ = np.array(tensors["support_labels"]).astype(bool)
         t = header.get("training") or {}
-        k.n_iterations_ = int(t.get("iterations", 0))
+        iterations = t.get("iterations", 0)
+        if isinstance(iterations, bool) or not isinstance(iterations, int):
+            raise ModelError(f"{path}: model header field training.iterations: expected an integer, got {iterations!r:.60}")
+        k.n_iterations_ = iterations
         k.stop_reason_ = str(t.get("stop_reason", ""))
         self.kernel_ = k

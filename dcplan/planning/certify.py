@@ -32,7 +32,7 @@ from ..errors import PlanningError
 from ..scene import Scene
 from .presets import DEFAULT_PRESET, load_preset
 from .roadmap import TRUST_RADIUS, CorrectedChecker, LazyRoadmap
-from .space import JointSpace, path_length
+from .space import JointSpace, check_seconds, path_length
 from .verify import DEFAULT_VERIFY_FACTOR, verify_and_repair
 
 STRATEGIES = ("roadmap", "lazyprm", "repair", "groundtruth")
@@ -179,8 +179,7 @@ class Certifier:
 
     def query(self, start: Any, goal: Any, time: float = 10.0, seed: int = 0) -> Certified:
         """Certified path start -> goal within about ``time`` seconds (see the module docstring)."""
-        if not (isinstance(time, (int, float)) and np.isfinite(time) and time > 0):
-            raise PlanningError(f"time: expected a positive finite number of seconds, got {time}")
+        time = check_seconds(time)
         from .plan import as_configuration
 
         s = as_configuration(self.scene, start, "start")

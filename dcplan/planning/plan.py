@@ -12,11 +12,11 @@ from ompl import base as ob
 from ompl import geometric as og
 from ompl import util as ou
 
-from ..errors import ConfigurationError, PlanningError
+from ..errors import CollidingEndpointError, ConfigurationError, PlanningError
 from ..scene import Scene
 from .checkers import DEFAULT_STAGES, CheckCounts, Recorder, install, is_exact, single_state_function
 from .presets import DEFAULT_PRESET, Preset, load_preset
-from .space import JointSpace, path_length
+from .space import JointSpace, check_seconds, path_length
 
 
 def set_ompl_log_level(level: str = "warn") -> None:
@@ -191,20 +191,19 @@ def plan(
         PlanningError: start or goal is in collision (per the checker, or per ground truth).
     """
     preset = load_preset(preset)
-    if not time > 0:
-        raise PlanningError(f"time: expected a positive number of seconds, got {time}")
+    time = check_seconds(time)
     q0 = as_configuration(scene, start, "start")
     q1 = as_configuration(scene, goal, "goal")
     who = name or checker_name(checker)
     one = single_state_function(checker)
     for what, q in (("start", q0), ("goal", q1)):
         if one(q):
-            raise PlanningError(f"{what} configuration is in collision according to the checker ({who})")
+            raise CollidingEndpointError(f"{what} configuration is in collision according to the checker ({who})")
     if ground_truth is not None and ground_truth is not checker:
         gt_one = single_state_function(ground_truth)
         for what, q in (("start", q0), ("goal", q1)):
             if gt_one(q):
-                raise PlanningError(f"{what} configuration is in collision according to ground truth")
+                raise CollidingEndpointError(f"{what} configuration is in collision according to ground truth")
 
     seed_ompl(seed)
     js = JointSpace(scene, segment_fraction or preset.segment_fraction)

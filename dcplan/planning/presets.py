@@ -14,18 +14,20 @@ bind ``params()``. An unknown type or parameter is an error naming the file and 
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import yaml
 from ompl import geometric as og
 
 from ..errors import PlanningError
-from .space import DEFAULT_SEGMENT_FRACTION
+from ..readers import FileFormatError, load_yaml
+from ..resources import shipped_dir
+from .space import DEFAULT_SEGMENT_FRACTION, check_segment_fraction
 
-PLANNERS_DIR = Path(__file__).resolve().parent.parent.parent / "planners"
+PLANNERS_DIR = shipped_dir("planners")
 DEFAULT_PRESET = "RRTConnect"
 
 #: Keys MoveIt reads from a planner config that are not planner parameters.
@@ -46,7 +48,7 @@ def _int(v: Any) -> int:
     if isinstance(v, bool):
         raise TypeError("expected an integer")
     f = float(v)
-    if f != int(f):
+    if not math.isfinite(f) or f != int(f):
         raise ValueError("expected an integer")
     return int(f)
 
@@ -127,6 +129,22 @@ PLANNERS: dict[str, dict[str, Param]] = {
     "FMT": _FMT,
     "AORRTC": {"range": ("setRange", _float)},
 }
+
+#: Allowed values of parameters, by name for every planner: (low, high, low excluded). Fractions
+#: and biases as OMPL documents them (KPIECE's setBorderFraction throws outside (0, 1] only when
+#: the planner is made; a goal bias of 7 it takes silently); factors and volumes positive. Every
+#: float must be finite.
+RANGES: dict[str, tuple[float, float, bool]] = {
+    "range": (0.0, math.inf, False), "goal_bias": (0.0, 1.0, False), "rewire_factor": (0.0, math.inf, True),
+    "prune_threshold": (0.0, 1.0, False), "prune_threshold_as_fractional_cost_change": (0.0, 1.0, False),
+    "border_fraction": (0.0, 1.0, True), "failed_expansion_score_factor": (0.0, 1.0, True),
+    "min_valid_path_fraction": (0.0, 1.0, False), "radius_multiplier": (0.0, math.inf, True),
+    "free_space_volume": (0.0, math.inf, True),
+}
+#: Integer parameters are counts OMPL takes as unsigned int; FMT* allocates ``num_samples`` states
+#: up front and BIT* ``samples_per_batch`` per batch, so they are bounded at 1e6 (about 0.5 GB of
+#: states and graph at 21 DoF).
+INT_RANGE = (1, 1_000_000)
 
 #: MoveIt's type names that differ from the OMPL class names.
 ALIASES = {"KPIECE": "KPIECE1", "BKPIECE": "BKPIECE1"}
@@ -211,32 +229,47 @@ def preset_from_dict(name: str, config: Any, source: str = "<dict>") -> Preset:
         if key == "type":
             continue
         if key == "longest_valid_segment_fraction":
-            try:
-                fraction = _float(value)
-            except (TypeError, ValueError):
-                raise PlanningError(f"{where}.{key}: expected a number in (0, 1], got {value!r}") from None
-            if not 0.0 < fraction <= 1.0:
-                raise PlanningError(f"{where}.{key}: expected a number in (0, 1], got {value!r}")
+            fraction = check_segment_fraction(value, f"{where}.{key}")
             continue
         if key not in table:
             known = ", ".join(list(table) + ["longest_valid_segment_fraction"])
             raise PlanningError(f"{where}.{key}: unknown parameter for geometric::{cls}; known: {known}")
         try:
             params[key] = table[key][1](value)
-        except (TypeError, ValueError) as exc:
-            raise PlanningError(f"{where}.{key}: {exc}, got {value!r}") from None
+        except (TypeError, ValueError, OverflowError) as exc:
+            raise PlanningError(f"{where}.{key}: {exc}, got {value!r:.60}") from None
+        _check_range(f"{where}.{key}", key, params[key])
     return Preset(name, cls, params, fraction, source)
+
+
+def _check_range(where: str, key: str, value: Any) -> None:
+    """PlanningError naming ``where`` unless a converted parameter lies in its :data:`RANGES` entry."""
+    if isinstance(value, bool):
+        return
+    lo, hi, open_lo = RANGES.get(key, (-math.inf, math.inf, False))
+    if isinstance(value, int):
+        lo, hi = INT_RANGE
+        if not lo <= value <= hi:
+            raise PlanningError(f"{where}: expected an integer in [{lo:,}, {hi:,}], got {value!r}")
+        return
+    if math.isfinite(value) and (lo < value if open_lo else lo <= value) and value <= hi:
+        return
+    if math.isfinite(hi):
+        want = f"a number in {'(' if open_lo else '['}{lo:g}, {hi:g}]"
+    else:
+        want = f"a finite number {'>' if open_lo else '>='} {lo:g}"
+    raise PlanningError(f"{where}: expected {want}, got {value!r}")
 
 
 def load_preset_file(path: str | Path) -> dict[str, Preset]:
     """All presets of one file, by name."""
     path = Path(path)
     try:
-        data = yaml.safe_load(path.read_text())
+        data = load_yaml(path, "YAML preset")
     except OSError as exc:
         raise PlanningError(f"{path}: cannot read preset file ({exc.strerror})") from None
-    except yaml.YAMLError as exc:
-        raise PlanningError(f"{path}: not valid YAML ({exc})") from None
+    except FileFormatError as exc:
+        raise PlanningError(f"{path}: {exc.detail}") from None
     if not isinstance(data, dict) or not isinstance(data.get("planner_configs"), dict):
         raise PlanningError(f"{path}: planner_configs: missing; expected a mapping of preset names")
     unknown = sorted(set(data) - {"planner_configs"})

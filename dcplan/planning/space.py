@@ -13,10 +13,49 @@ import numpy as np
 from numpy.typing import NDArray
 from ompl import base as ob
 
+from ..errors import PlanningError
 from ..scene import Scene
 
 #: MoveIt's default motion-check resolution, as a fraction of the space's maximum extent.
 DEFAULT_SEGMENT_FRACTION = 0.005
+#: The most states one motion check visits. A motion spans at most the space's maximum extent, so
+#: a segment fraction f gives at most ceil(1 / f) states per edge; each edge is allocated whole,
+#: and a preset's fraction of 1e-9 asked for 1e9 states (168 GB at 21 DoF) per edge. 100,000
+#: states keep an edge under 34 MB at 42 DoF. :class:`JointSpace` takes fractions down to
+#: 1 / MAX_EDGE_STATES.
+MAX_EDGE_STATES = 100_000
+#: The finest planning resolution (a preset's ``longest_valid_segment_fraction``), 50x finer than
+#: MoveIt's default: at most 10,000 states per planned edge, and verification at a quarter of it
+#: (the default) stays well within :data:`MAX_EDGE_STATES`.
+MIN_SEGMENT_FRACTION = 1e-4
+
+
+def check_segment_fraction(value: Any, name: str = "longest_valid_segment_fraction",
+                           minimum: float = MIN_SEGMENT_FRACTION) -> float:
+    """``value`` as a segment fraction in [``minimum``, 1) (OMPL refuses 1 and more);
+    PlanningError naming ``name`` otherwise."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
+            or not minimum <= value < 1.0:
+        raise PlanningError(
+            f"{name}: expected a number in [{minimum:g}, 1) (at most {int(round(1 / minimum)):,} states "
+            f"per edge), got {value!r}"
+        )
+    return float(value)
+
+
+#: The longest time limit accepted, seconds. OMPL's timed termination condition adds the limit to
+#: a steady clock in int64 nanoseconds; near 9e9 s that overflows and planning stops at once
+#: (measured: a 1e10 s limit terminates immediately). 1e6 s (11.6 days) is far above any budget.
+MAX_SECONDS = 1e6
+
+
+def check_seconds(value: Any, name: str = "time") -> float:
+    """``value`` as a time limit in (0, :data:`MAX_SECONDS`] seconds; PlanningError naming ``name``
+    otherwise (NaN, inf, zero, negative or not a number)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
+            or not 0 < value <= MAX_SECONDS:
+        raise PlanningError(f"{name}: expected a positive number of seconds up to {MAX_SECONDS:.0f}, got {value!r}")
+    return float(value)
 
 
 class JointSpace:
@@ -33,8 +72,7 @@ class JointSpace:
     """
 
     def __init__(self, scene: Scene, segment_fraction: float = DEFAULT_SEGMENT_FRACTION) -> None:
-        if not 0.0 < segment_fraction <= 1.0:
-            raise ValueError(f"segment_fraction: expected a number in (0, 1], got {segment_fraction}")
+        segment_fraction = check_segment_fraction(segment_fraction, "segment_fraction", 1.0 / MAX_EDGE_STATES)
         self.scene = scene
         self.dof = scene.dof
         self.space = ob.RealVectorStateSpace(self.dof)
@@ -101,8 +139,16 @@ def interpolate_edge(a: NDArray[np.float64], b: NDArray[np.float64], n: int) -> 
 
 def edge_states(a: NDArray[np.float64], b: NDArray[np.float64], resolution: float) -> NDArray[np.float64]:
     """The states (k, dof) a discrete check of segment a -> b visits at ``resolution`` radians:
-    a + (b - a) i / k, i = 1..k, k = ceil(|b - a| / resolution) (b included, a not)."""
-    return interpolate_edge(a, b, segment_count(a, b, resolution))
+    a + (b - a) i / k, i = 1..k, k = ceil(|b - a| / resolution) (b included, a not).
+
+    PlanningError, before anything is allocated, when k exceeds :data:`MAX_EDGE_STATES`."""
+    k = segment_count(a, b, resolution)
+    if k > MAX_EDGE_STATES:
+        raise PlanningError(
+            f"a motion of {float(np.linalg.norm(np.asarray(b) - np.asarray(a))):.3g} rad checked every "
+            f"{resolution:.3g} rad needs {k:,} states, more than the {MAX_EDGE_STATES:,} accepted; use a coarser resolution"
+        )
+    return interpolate_edge(a, b, k)
 
 
 def path_length(waypoints: NDArray[np.float64]) -> float:

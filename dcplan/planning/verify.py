@@ -16,9 +16,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..errors import PlanningError
+from ..errors import CollidingEndpointError, PlanningError
 from ..scene import Scene
-from .space import JointSpace, edge_states
+from .space import JointSpace, check_seconds, edge_states
 
 #: Verification resolution as a fraction of the planning resolution.
 DEFAULT_VERIFY_FACTOR = 0.25
@@ -172,6 +172,7 @@ def repair(
     from .plan import plan
     from .presets import load_preset
 
+    time = check_seconds(time, "repair time")
     base = load_preset(preset)
     t0 = _time.perf_counter()
     c0 = _counter(ground_truth)
@@ -186,7 +187,7 @@ def repair(
         round_ += 1
         free = ~v.waypoint_collides
         if not (free[0] and free[-1]):
-            raise PlanningError("repair: the path's start or goal is in collision under ground truth")
+            raise CollidingEndpointError("repair: the path's start or goal is in collision under ground truth")
         widen = 2 ** (round_ - 1)
         stretches: list[tuple[int, int]] = []
         for s, e in _runs(v.colliding_segments):
@@ -264,14 +265,17 @@ def verify_and_repair(
 ) -> Checked:
     """Verify a path densely with ground truth; with ``do_repair``, repair it when invalid.
 
-    A repair that cannot replan (PlanningError) leaves the path as it was, reported invalid.
+    A repair that cannot replan (the path's start or goal collides under ground truth) leaves the
+    path as it was, reported invalid; any other PlanningError (a bad ``time``) is raised.
     """
+    if do_repair:
+        time = check_seconds(time, "repair time")
     w = np.asarray(waypoints, dtype=np.float64)
     v = verify_path(w, ground_truth, resolution)
     if v.valid or not do_repair:
         return Checked(w, v.valid, v, None)
     try:
         w2, rep = repair(scene, w, ground_truth, resolution, time=time, seed=seed)
-    except PlanningError:
+    except CollidingEndpointError:
         return Checked(w, False, v, RepairReport(attempted=True, valid=False))
     return Checked(w2 if rep.valid else w, rep.valid, v, rep)

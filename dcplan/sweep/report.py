@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import math
 from collections import defaultdict
 from pathlib import Path
@@ -12,6 +11,7 @@ import numpy as np
 
 from ..errors import DcplanError
 from ..files import atomic_write_text
+from ..readers import FileFormatError, load_json
 from .runner import read_rows
 
 #: The paper's headline figures (facts section 1): 3 arms, 25 obstacles, 30k/5k samples.
@@ -178,15 +178,32 @@ def _findings(rows: list[dict[str, Any]], axis: str) -> list[str]:
     return out
 
 
+def _read_meta(path: Path) -> tuple[dict[str, Any], set[str]]:
+    """The spec and the task ids of a sweep folder's ``sweep.json``; DcplanError naming the file."""
+    try:
+        meta = load_json(path, "JSON sweep.json")
+    except (OSError, FileFormatError) as exc:
+        detail = exc.detail if isinstance(exc, FileFormatError) else f"cannot read ({exc.strerror})"
+        raise DcplanError(f"{path}: {detail}") from None
+    spec = meta.get("spec") if isinstance(meta, dict) else None
+    tasks = meta.get("tasks") if isinstance(meta, dict) else None
+    need = {"name": str, "profile": str, "axis": str, "description": str, "scenes": list, "train_sizes": list,
+            "test_size": int, "data_seed": int, "threads": int}
+    if not isinstance(spec, dict) or not all(isinstance(spec.get(k), t) for k, t in need.items()) \
+            or spec["axis"] not in AXIS_LABEL:
+        raise DcplanError(f"{path}: spec: expected an object with {', '.join(need)} (written by dcplan sweep)")
+    if not isinstance(tasks, list) or not all(isinstance(t, dict) and isinstance(t.get("id"), str) for t in tasks):
+        raise DcplanError(f"{path}: tasks: expected a list of objects with an id (written by dcplan sweep)")
+    return spec, {t["id"] for t in tasks}
+
+
 def make_report(out_dir: str | Path) -> Path:
     """Draw the figures and write ``out_dir/REPORT.md``; return its path."""
     out = Path(out_dir)
     meta_path = out / "sweep.json"
     if not meta_path.exists():
         raise DcplanError(f"{out}: not a sweep folder (no sweep.json); run `dcplan sweep SPEC -o {out}` first")
-    meta = json.loads(meta_path.read_text())
-    spec = meta["spec"]
-    ids = {t["id"] for t in meta["tasks"]}
+    spec, ids = _read_meta(meta_path)
     rows = [r for r in read_rows(out) if r["task"] in ids]
     if not rows:
         raise DcplanError(f"{out}: no finished rows yet in rows.jsonl")

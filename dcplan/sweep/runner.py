@@ -15,8 +15,10 @@ from pathlib import Path
 from typing import Any
 
 from ..cache import TEST_SEED_OFFSET, cached_uniform
+from ..errors import DcplanError
 from ..files import atomic_write_text
 from ..groundtruth import default_workers
+from ..readers import FileFormatError, parse_json
 from ..scene import load_scene
 from .executors import LocalExecutor, RayExecutor
 from .spec import SweepSpec, Task
@@ -25,18 +27,46 @@ from .task import run_task
 ROWS = "rows.jsonl"
 
 
+#: Fields a row must have, with their JSON types: what resuming and the report read.
+ROW_FIELDS: dict[str, tuple[type, ...]] = {
+    "task": (str,), "scene": (str,), "model": (str,), "setting": (dict,),
+    "train_size": (int,), "dof": (int,), "obstacles": (int,),
+    **{k: (int, float) for k in ("accuracy", "tpr", "tnr", "test_occupancy", "train_s", "infer_us", "infer_us_no_fk")},
+}
+
+
 def read_rows(out_dir: str | Path) -> list[dict[str, Any]]:
-    """Finished rows of a sweep folder; a torn last line (a killed write) is ignored."""
+    """Finished rows of a sweep folder; a torn last line (a killed write: no newline) is ignored.
+
+    Raises DcplanError naming the file and line for any other line that is not a row (not
+    UTF-8, not JSON, not an object with :data:`ROW_FIELDS`): a damaged file is not skipped.
+    """
     path = Path(out_dir) / ROWS
     if not path.exists():
         return []
-    rows = []
-    for line in path.read_text().splitlines():
-        try:
-            rows.append(json.loads(line))
-        except json.JSONDecodeError:
-            continue
-    return rows
+    data = path.read_bytes()
+    lines = data.split(b"\n")
+    if not data.endswith(b"\n"):
+        lines.pop()  # the torn tail of a killed append (or b"" for an empty file)
+    return [_row(path, i + 1, line) for i, line in enumerate(lines) if line.strip()]
+
+
+def _row(path: Path, number: int, line: bytes) -> dict[str, Any]:
+    """One parsed row of ``rows.jsonl``; DcplanError naming the file and line if it is not one."""
+    where = f"{path}: line {number}"
+    try:
+        row = parse_json(line.decode("utf-8"))
+    except UnicodeDecodeError:
+        raise DcplanError(f"{where}: not UTF-8 text; the file is damaged (move it away to rerun those tasks)") from None
+    except FileFormatError as exc:
+        raise DcplanError(f"{where}: {exc.detail}; the file is damaged (move it away to rerun those tasks)") from None
+    if not isinstance(row, dict):
+        raise DcplanError(f"{where}: expected a JSON object (one sweep row), got {type(row).__name__}")
+    for key, types in ROW_FIELDS.items():
+        v = row.get(key)
+        if isinstance(v, bool) or not isinstance(v, types):
+            raise DcplanError(f"{where}: field {key}: expected {' or '.join(t.__name__ for t in types)}, got {v!r:.60}")
+    return row
 
 
 def _repair_tail(path: Path) -> None:
@@ -83,12 +113,13 @@ def run_sweep(
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     tasks = spec.tasks()
-    atomic_write_text(out / "sweep.json", json.dumps({"spec": spec.as_dict(), "tasks": [_task_dict(t) for t in tasks]}, indent=1))
     rows_path = out / ROWS
+    done = {r["task"] for r in read_rows(out)}  # a damaged rows file stops the run before any write
+    atomic_write_text(out / "sweep.json", json.dumps({"spec": spec.as_dict(), "tasks": [_task_dict(t) for t in tasks]}, indent=1))
     _repair_tail(rows_path)
-    done = {r["task"] for r in read_rows(out)}
     pending = [t for t in tasks if t.id not in done]
     workers = spec.workers or max(1, default_workers() // spec.threads)
+    workers = min(workers, max(1, len(pending)))  # no more processes than tasks left
 
     if len(pending) < len(tasks):
         print(f"resuming: {len(tasks) - len(pending)} of {len(tasks)} tasks already finished in {rows_path}",

@@ -28,19 +28,29 @@ import fnmatch
 import hashlib
 import itertools
 import json
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from ..errors import DcplanError
-from ..scene import list_scenes, load_scene
+from ..readers import FileFormatError, load_yaml
+from ..scene import list_scenes, load_scene, load_shipped_scene
 
 AXES = ("dof", "obstacles", "train_size", "pareto")
 KEYS = {"scenes", "train_sizes", "test_size", "data_seed", "repeats", "threads", "workers", "models"}
 TOP = KEYS | {"name", "description", "axis", "profiles"}
 KINDS = ("deepcollide", "fastron")
+#: Bounds checked before anything is allocated or trained, far above the shipped specs (at most
+#: 2,916 tasks, 3 values per hyperparameter, 1e5 training and 5,000 test samples, 1 repeat) and
+#: low enough that a typo (``repeats: 1e9``, a 1e7-point grid) is one error line, not a sweep
+#: that allocates its task list or test sets without end.
+MAX_TASKS = 100_000
+MAX_VALUES = 1_000  # values of one hyperparameter in a grid
+MAX_SAMPLES = 10**7  # train_sizes, test_size
+MAX_REPEATS = 1_000
+MAX_THREADS = 1_024  # threads per task, and workers (tasks at once)
+MAX_SEED = 2**32 - 1 - 1000  # the test set uses data_seed + 1000
 
 
 class SpecError(DcplanError, ValueError):
@@ -121,9 +131,10 @@ def _fail(source: str, fld: str, msg: str) -> SpecError:
     return SpecError(f"{source}: {fld}: {msg}")
 
 
-def _int(source: str, fld: str, v: Any, minimum: int) -> int:
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or int(v) != v or v < minimum:
-        raise _fail(source, fld, f"expected an integer >= {minimum}, got {v!r}")
+def _int(source: str, fld: str, v: Any, minimum: int, maximum: int) -> int:
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or int(v) != v \
+            or not minimum <= v <= maximum:
+        raise _fail(source, fld, f"expected an integer in [{minimum}, {maximum:,}], got {v!r}")
     return int(v)
 
 
@@ -139,7 +150,7 @@ def _scenes(source: str, patterns: Any) -> tuple[str, ...]:
         if not hits:
             raise _fail(source, f"scenes[{i}]", f"pattern {pat!r} matches no shipped scene")
         for name in hits:
-            load_scene(name)  # raises SceneError for an unknown name or a bad file
+            load_shipped_scene(name, source, f"scenes[{i}]")  # SceneError: not a shipped name, or a bad file
             if name not in out:
                 out.append(name)
     return tuple(sorted(out, key=_natural))
@@ -168,15 +179,18 @@ def _models(source: str, models: Any) -> tuple[dict[str, dict[str, list[Any]]], 
                 ts = grid["train_sizes"]
                 if not isinstance(ts, list) or not ts:
                     raise _fail(source, f"models.{kind}.train_sizes", f"expected a non-empty list of integers, got {ts!r}")
-                sizes[kind] = tuple(_int(source, f"models.{kind}.train_sizes[{i}]", v, 10) for i, v in enumerate(ts))
+                if len(ts) > MAX_VALUES:
+                    raise _fail(source, f"models.{kind}.train_sizes", f"expected at most {MAX_VALUES} sizes, got {len(ts)}")
+                sizes[kind] = tuple(_int(source, f"models.{kind}.train_sizes[{i}]", v, 10, MAX_SAMPLES)
+                                    for i, v in enumerate(ts))
             grid = grid["grid"] or {}
         if not isinstance(grid, dict):
             raise _fail(source, f"models.{kind}", f"expected a mapping of hyperparameter to list of values, got {grid!r}")
         g = {}
         for k, vals in grid.items():
             vals = vals if isinstance(vals, list) else [vals]
-            if not vals:
-                raise _fail(source, f"models.{kind}.{k}", "expected at least one value")
+            if not vals or len(vals) > MAX_VALUES:
+                raise _fail(source, f"models.{kind}.{k}", f"expected 1 to {MAX_VALUES} values, got {len(vals)}")
             g[str(k)] = vals
         _check_hyperparameters(source, kind, g)
         out[kind] = g
@@ -226,24 +240,42 @@ def spec_from_dict(data: Any, profile: str = "quick", source: str = "<dict>") ->
     sizes = merged["train_sizes"]
     if not isinstance(sizes, list) or not sizes:
         raise _fail(source, "train_sizes", f"expected a non-empty list of integers, got {sizes!r}")
+    if len(sizes) > MAX_VALUES:
+        raise _fail(source, "train_sizes", f"expected at most {MAX_VALUES} sizes, got {len(sizes)}")
     workers = merged.get("workers")
     models, model_sizes = _models(source, merged["models"])
-    return SweepSpec(
+    spec = SweepSpec(
         name=str(data.get("name", Path(source).stem)),
         description=str(data.get("description", "")),
         axis=axis,
         profile=profile,
         scenes=_scenes(source, merged["scenes"]),
-        train_sizes=tuple(_int(source, f"train_sizes[{i}]", v, 10) for i, v in enumerate(sizes)),
-        test_size=_int(source, "test_size", merged.get("test_size", 5000), 10),
-        data_seed=_int(source, "data_seed", merged.get("data_seed", 0), 0),
-        repeats=_int(source, "repeats", merged.get("repeats", 1), 1),
-        threads=_int(source, "threads", merged.get("threads", 1), 1),
-        workers=None if workers is None else _int(source, "workers", workers, 1),
+        train_sizes=tuple(_int(source, f"train_sizes[{i}]", v, 10, MAX_SAMPLES) for i, v in enumerate(sizes)),
+        test_size=_int(source, "test_size", merged.get("test_size", 5000), 10, MAX_SAMPLES),
+        data_seed=_int(source, "data_seed", merged.get("data_seed", 0), 0, MAX_SEED),
+        repeats=_int(source, "repeats", merged.get("repeats", 1), 1, MAX_REPEATS),
+        threads=_int(source, "threads", merged.get("threads", 1), 1, MAX_THREADS),
+        workers=None if workers is None else _int(source, "workers", workers, 1, MAX_THREADS),
         models=models,
         source=source,
         model_sizes=model_sizes,
     )
+    n = count_tasks(spec)
+    if n > MAX_TASKS:
+        raise _fail(source, "models", f"the spec makes {n:,} tasks (scenes x train_sizes x grid x repeats); "
+                                      f"expected at most {MAX_TASKS:,}")
+    if n == 0:  # every model limited to train sizes the spec does not have
+        raise _fail(source, "models", f"the spec makes no task: no model's train_sizes meet train_sizes {list(spec.train_sizes)}")
+    return spec
+
+
+def count_tasks(spec: SweepSpec) -> int:
+    """``len(spec.tasks())``, computed without building the tasks."""
+    total = 0
+    for kind, grid in spec.models.items():
+        sizes = [n for n in spec.train_sizes if kind not in spec.model_sizes or n in spec.model_sizes[kind]]
+        total += len(sizes) * math.prod(len(v) for v in grid.values())
+    return total * len(spec.scenes) * spec.repeats
 
 
 def load_spec(path: str | Path, profile: str = "quick") -> SweepSpec:
@@ -252,7 +284,9 @@ def load_spec(path: str | Path, profile: str = "quick") -> SweepSpec:
     if not p.exists():
         raise SpecError(f"{p}: no such sweep spec file")
     try:
-        data = yaml.safe_load(p.read_text())
-    except yaml.YAMLError as exc:
-        raise SpecError(f"{p}: not valid YAML ({exc})") from None
+        data = load_yaml(p, "YAML sweep spec")
+    except FileFormatError as exc:
+        raise SpecError(f"{p}: {exc.detail}") from None
+    except OSError as exc:
+        raise SpecError(f"{p}: cannot read sweep spec file ({exc.strerror})") from None
     return spec_from_dict(data, profile, str(p))
