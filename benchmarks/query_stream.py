@@ -46,8 +46,9 @@ from dcplan.planning.certify import Certifier
 from dcplan.scene import load_scene
 
 METHODS = ("groundtruth", "roadmap", "lazyprm")
-#: The ablation (``--ablate-corrections``): the learned roadmap without ground truth's corrections.
-UNCORRECTED = "roadmap-uncorrected"
+#: The ablation (``--ablate-corrections``): the learned roadmap with ground truth's corrections
+#: (radius 0.25 rad; the default roadmap has none, see ``dcplan.planning.roadmap.HIT_RADIUS``).
+CORRECTED = "roadmap-corrected"
 QUICK = {"scenes": "demo", "queries": 6, "time": 4.0, "lazyprm_time": 2.0, "train": 4000}
 QUICK_MODEL = {"L": 6, "width": 64, "epochs": 15, "patience": 0, "threads": 1}
 
@@ -65,8 +66,8 @@ def run_scene(name: str, args: argparse.Namespace, model_settings: dict) -> tupl
     fresh = GroundTruth(scene)  # the independent re-check
     rows: list[dict] = []
     for method in methods(args):
-        strategy = "roadmap" if method == UNCORRECTED else method
-        options = {"hit_radius": 0.0} if method == UNCORRECTED else None
+        strategy = "roadmap" if method == CORRECTED else method
+        options = {"hit_radius": 0.25} if method == CORRECTED else None
         cert = Certifier(scene, gt, model if strategy == "roadmap" else None, strategy=strategy, seed=args.seed,
                          roadmap_options=options)
         limit = args.lazyprm_time if method == "lazyprm" else args.time
@@ -96,7 +97,7 @@ def run_scene(name: str, args: argparse.Namespace, model_settings: dict) -> tupl
 
 
 def methods(args: argparse.Namespace) -> tuple[str, ...]:
-    return (*METHODS, UNCORRECTED) if args.ablate_corrections else METHODS
+    return (*METHODS, CORRECTED) if args.ablate_corrections else METHODS
 
 
 def aggregate(rows: list[dict]) -> dict:
@@ -160,7 +161,7 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--train", type=int, default=30000, help="uniform training samples of the model")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--ablate-corrections", action="store_true",
-                    help=f"also run {UNCORRECTED}: the learned roadmap without ground truth's corrections")
+                    help=f"also run {CORRECTED}: the learned roadmap with ground truth's corrections")
     ap.add_argument("--quick", action="store_true", help=f"a smoke run: {QUICK}, a small model {QUICK_MODEL}")
     ap.add_argument("--out", type=Path, default=Path("results/query_stream"))
     args = ap.parse_args(argv)

@@ -33,13 +33,16 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
 
-from ..errors import PlanningError
+from ..errors import CollidingEndpointError, PlanningError
 from ..files import atomic_write_bytes
+from ..readers import parse_json
 from ..scene import Scene
 from .checkers import first_collision, single_state_function
 from .corrections import Corrections
-from .space import edge_states
+from .space import check_seconds, edge_states
 
 UNKNOWN, FREE, COLLIDES = 0, 1, 2
 FORMAT = "dcplan-roadmap"
@@ -50,11 +53,22 @@ VERSION = 2
 #: the start and goal (the model may wrongly call a free endpoint colliding). Measured on a
 #: 30-query pareto-0 stream: 1.0 rad 10.8 s, 2.0 rad 7.8-8.4 s, 3.0 rad 7.3-11.7 s in total.
 TRUST_RADIUS = 2.0
+#: Radius (rad) of ground truth's corrections (0: none). Off by default: on pareto-0 (50-query
+#: streams, one process, side by side) the roadmap with corrections took 32.3 s (radius 0.25) and
+#: 35.2 s (0.1) against 26.7 s and 31.3 s without; they block passages the model had right.
+HIT_RADIUS = 0.0
+#: Spacing of the states the prior checks on an edge, in certification resolutions (8: twice the
+#: planning resolution; the model costs ~10 us a state in batches, and ground truth finds what the
+#: prior misses between its states in a few checks).
+PRIOR_SPACING = 8
 #: Growth steps one query may take before it gives up (the caller then plans with ground truth),
 #: and growth steps that found no path with the corrected model (its free space does not join
 #: start and goal: ground truth planning is the better bet).
 MAX_GROWTHS = 12
 MAX_FAILED_GROWTHS = 2
+#: Searches a query may still run once its growth is spent (the roadmap's other routes; measured on
+#: pareto-2, where half the queries have no solution, unbounded searches took the whole budget).
+ROUNDS_AFTER_GROWTH = 25
 
 
 class CorrectedChecker:
@@ -181,7 +195,8 @@ class LazyRoadmap:
             a quarter of the planning resolution by default in the callers).
         prior: a learned checker (``check(Q) -> bool[N]``) used as the edge prior, or None for
             the prior-free lazy roadmap.
-        prior_resolution: spacing of the states the prior checks on an edge, radians.
+        prior_resolution: spacing of the states the prior checks on an edge, radians (default
+            PRIOR_SPACING x resolution).
         neighbors: edges from each new vertex to its nearest vertices.
         certified_discount: weight factor of certified edges in the search (< 1 prefers reuse).
         trust_radius: while growing, ground truth answers within this distance (rad) of the start
@@ -201,7 +216,7 @@ class LazyRoadmap:
         neighbors: int = 10,
         certified_discount: float = 0.5,
         trust_radius: float = TRUST_RADIUS,
-        hit_radius: float = 0.25,
+        hit_radius: float = HIT_RADIUS,
         grow_time: float = 0.25,
         grow_samples: int = 200,
         tree_neighbors: int = 5,
@@ -227,7 +242,7 @@ class LazyRoadmap:
         self.dof = scene.dof
         self.resolution = float(resolution)
         self.prior = prior
-        self.prior_resolution = float(prior_resolution or 4 * resolution)
+        self.prior_resolution = float(prior_resolution or PRIOR_SPACING * resolution)
         self.neighbors = int(neighbors)
         self.certified_discount = float(certified_discount)
         self.trust_radius = float(trust_radius)
@@ -313,8 +328,6 @@ class LazyRoadmap:
         self.add_edges(pairs)
 
     def _graph(self, use_prior: bool) -> Any:
-        from scipy.sparse import csr_matrix
-
         ok = self.e_gt != COLLIDES
         if use_prior:
             ok &= self.e_prior != COLLIDES
@@ -326,8 +339,6 @@ class LazyRoadmap:
 
     def shortest_path(self, s: int, g: int, use_prior: bool = True) -> list[int] | None:
         """Vertex indices of the cheapest s -> g path over usable edges, or None."""
-        from scipy.sparse.csgraph import dijkstra
-
         if self.n_edges == 0:
             return None
         dist, pred = dijkstra(self._graph(use_prior), directed=False, indices=s, return_predecessors=True)
@@ -356,8 +367,7 @@ class LazyRoadmap:
         ``start`` and ``goal`` (dof,) radians must be free under ground truth (PlanningError if not).
         Returns a :class:`QueryReport`; ``found`` False when ``time`` seconds ran out.
         """
-        if not time > 0:
-            raise PlanningError(f"time: expected a positive number of seconds, got {time}")
+        time = check_seconds(time)
         t0 = _time.perf_counter()
         gt_one = single_state_function(ground_truth)
         rep = QueryReport(found=False, waypoints=np.zeros((0, self.dof)),
@@ -366,16 +376,21 @@ class LazyRoadmap:
         for what, q in zip(("start", "goal"), ends):
             rep.ground_truth_checks["endpoints"] += 1
             if gt_one(q):
-                raise PlanningError(f"{what} configuration is in collision according to ground truth")
+                raise CollidingEndpointError(f"{what} configuration is in collision according to ground truth")
         self.queries += 1
         s, g = (self._endpoint_vertex(q) for q in ends)
         use_prior = self.prior is not None
+        spent_at = None  # the round at which growth was spent
         while rep.rounds < max_rounds and _time.perf_counter() - t0 < time:
             rep.rounds += 1
+            if spent_at is None and self._growth_spent(rep):
+                spent_at = rep.rounds
+            if spent_at is not None and rep.rounds - spent_at > ROUNDS_AFTER_GROWTH:
+                break  # the roadmap does not reach this query: the caller's fallback plans it
             path = self.shortest_path(s, g, use_prior)
             if path is None:
-                if rep.grown >= self.max_growths or rep.grown - rep.grown_found >= self.max_failed_growths:
-                    break  # the roadmap does not reach this query: the caller's fallback plans it
+                if spent_at is not None:
+                    break
                 self._grow(ground_truth, ends, (s, g), rep, deadline=t0 + time)
                 continue
             eids = [self.edge_id(a, b) for a, b in zip(path[:-1], path[1:])]
@@ -393,6 +408,9 @@ class LazyRoadmap:
             break
         rep.seconds = _time.perf_counter() - t0
         return rep
+
+    def _growth_spent(self, rep: QueryReport) -> bool:
+        return rep.grown >= self.max_growths or rep.grown - rep.grown_found >= self.max_failed_growths
 
     def _endpoint_vertex(self, q: NDArray[np.float64]) -> int:
         """The vertex at ``q`` (an earlier query's endpoint), or a new one joined to its neighbours."""
@@ -605,7 +623,7 @@ class LazyRoadmap:
             with safe_open(str(path), framework="numpy") as fh:
                 meta = fh.metadata() or {}
                 arrays = {k: fh.get_tensor(k) for k in fh.keys()}  # noqa: SIM118
-            header = json.loads(meta["dcplan"])
+            header = parse_json(meta["dcplan"])
         except FileNotFoundError:
             raise PlanningError(f"{where}: no such memory file") from None
         except Exception as exc:  # noqa: BLE001  (safetensors and json raise their own types)
