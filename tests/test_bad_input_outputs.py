@@ -370,6 +370,24 @@ def _start_labelling(tmp_path: Path) -> subprocess.Popen[bytes]:
     return proc
 
 
+def test_a_pool_closed_while_its_workers_start_does_not_hang(tmp_path: Path) -> None:
+    """``Pool.terminate`` stops a starting worker with SIGTERM: a worker must never start with
+    SIGTERM ignored (it would outlive the terminate, block on the queue's lock and hang it)."""
+    script = tmp_path / "pool.py"
+    script.write_text("from dcplan.groundtruth import LabelPool\nfrom dcplan.scene import load_scene\n"
+                      "if __name__ == '__main__':\n    s = load_scene('demo')\n"
+                      "    for _ in range(3):\n        LabelPool(s, workers=2).close()\n    print('closed')\n")
+    proc = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, start_new_session=True)
+    try:
+        out, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 0 and out.strip() == "closed" and "Traceback" not in err, err
+
+
 @pytest.mark.parametrize("how", ["sigterm", "sigterm-group", "ctrl-c-group"])
 def test_interrupted_labelling_prints_one_line_and_no_worker_traceback(how: str, tmp_path: Path) -> None:
     proc = _start_labelling(tmp_path)
