@@ -461,6 +461,8 @@ class LazyRoadmap:
 
     def _learn(self, ground_truth: Any, x: NDArray[np.float64], rep: QueryReport) -> None:
         """A state ground truth found colliding becomes a correction (naming its pairs costs a check)."""
+        if self.corrections.radius <= 0:  # corrections off: nothing to learn
+            return
         if hasattr(ground_truth, "collision_masks"):
             rep.ground_truth_checks["corrections"] += 1
         self.corrections.learn(ground_truth, x)
