@@ -12,7 +12,7 @@ import math
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import NoReturn
+from typing import Any, NoReturn
 
 import numpy as np
 
@@ -113,9 +113,7 @@ def cmd_scene_generate(args: argparse.Namespace) -> int:
 
 
 def cmd_scene_show(args: argparse.Namespace) -> int:
-    from .scene import load_scene
-
-    scene = load_scene(args.scene)
+    scene = scene_argument(args.scene, "NAME_OR_FILE")
     n_box = sum(o.shape == "box" for o in scene.obstacles)
     info: dict[str, object] = {
         "name": scene.name,
@@ -169,15 +167,30 @@ def cmd_scene_list(args: argparse.Namespace) -> int:
 def cmd_data(args: argparse.Namespace) -> int:
     from .dataset import sample_uniform
     from .files import check_output
-    from .scene import load_scene
 
     check_output(args.output, "-o")
-    scene = load_scene(args.scene)
+    scene = scene_argument(args.scene)
     ds = sample_uniform(scene, args.n, seed=args.seed, workers=args.workers, progress=True)
     ds.save(args.output)
     print(f"wrote {args.output}: {len(ds)} configurations of {scene.name} ({scene.dof} DoF), "
           f"occupancy {100 * ds.occupancy:.1f} % in collision")
     return 0
+
+
+def scene_argument(value: str, argument: str = "--scene") -> Any:
+    """The scene ``argument`` (``--scene`` or a positional NAME_OR_FILE) names: a file or a shipped short name.
+
+    A name that resolves to nothing is refused naming the argument; a file with bad contents is
+    refused naming the file and field (see :func:`dcplan.scene.load_scene`).
+    """
+    from .errors import SceneError
+    from .scene import load_scene, resolve_scene
+
+    try:
+        path = resolve_scene(value)
+    except SceneError as exc:
+        raise SceneError(argument, "", str(exc)) from None
+    return load_scene(path)
 
 
 # --------------------------------------------------------------------------- parser
@@ -295,7 +308,7 @@ def _view_positive_float(text: str) -> float:
 def cmd_view(args: argparse.Namespace) -> int:
     from . import viz
     from .pathfile import read_path
-    from .scene import load_scene, load_shipped_scene
+    from .scene import load_shipped_scene
 
     if args.html is not None and args.zmq_url is not None:
         raise DcplanError("--zmq-url is for the live viewer; leave it out with --html (the file needs no server)")
@@ -305,7 +318,7 @@ def cmd_view(args: argparse.Namespace) -> int:
         check_output(args.html, "--html")
     path_file = read_path(args.path) if args.path is not None else None
     if args.scene is not None:
-        scene = load_scene(args.scene)
+        scene = scene_argument(args.scene)
     elif path_file is not None and path_file.scene is not None:  # read from a file: a shipped name only
         scene = load_shipped_scene(path_file.scene, path_file.source, "scene")
     else:
@@ -455,9 +468,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
         verify_and_repair,
     )
     from .planning.checkers import DEFAULT_STAGES
-    from .scene import load_scene
 
-    scene = load_scene(args.scene)
+    scene = scene_argument(args.scene)
     preset = load_preset(args.preset)
     if args.memory is not None and args.certify is None:
         raise DcplanError("--memory applies to --certify roadmap|lazyprm")
@@ -657,7 +669,7 @@ def _scene_for(data_paths: Sequence[Path], scene_arg: str | None) -> object:
     from .scene import list_scenes, load_scene
 
     if scene_arg:
-        return load_scene(scene_arg)
+        return scene_argument(scene_arg)
     first = Dataset.load(data_paths[0])
     for name in list_scenes():
         try:
@@ -714,10 +726,10 @@ def cmd_eval(args: argparse.Namespace) -> int:
     from .dataset import Dataset
     from .metrics import confusion, inference_timings
     from .models import load_model, read_header
-    from .scene import load_scene, load_shipped_scene
+    from .scene import load_shipped_scene
 
     if args.scene:
-        scene = load_scene(args.scene)
+        scene = scene_argument(args.scene)
     else:
         header = read_header(args.model)
         name = header["scene"].get("name", "")
@@ -780,12 +792,11 @@ EXTRA_COMMANDS.append(_register_models)
 
 def cmd_problems(args: argparse.Namespace) -> int:
     from .problems import make_problems
-    from .scene import load_scene
 
     from .files import check_output
 
     check_output(args.output, "-o")
-    scene = load_scene(args.scene)
+    scene = scene_argument(args.scene)
     ps = make_problems(scene, args.k, seed=args.seed, solve_time=args.time, progress=True)
     ps.save(args.output)
     print(f"wrote {args.output}: {len(ps)} start/goal pairs for {scene.name} (GT-free, straight line colliding, "
@@ -808,11 +819,10 @@ def cmd_bench_plan(args: argparse.Namespace) -> int:
     from .files import check_output
     from .planbench import OUTPUT_FILES, CheckerEntry, run_plan_benchmark
     from .problems import load_problems
-    from .scene import load_scene
 
     check_output(args.output, "-o", folder=True, inside=OUTPUT_FILES)
     check_output(Path(args.output) / "ompl", "-o", folder=True)
-    scene = load_scene(args.scene)
+    scene = scene_argument(args.scene)
     problems = load_problems(args.problems, scene)
     strategies = args.certify or []
     if args.persistent and not strategies:
@@ -885,10 +895,9 @@ EXTRA_COMMANDS.append(_register_bench)
 def cmd_demo(args: argparse.Namespace) -> int:
     from .demo import OUTPUT_FILES, run_demo
     from .files import check_output
-    from .scene import load_scene
 
     check_output(args.output, "-o", folder=True, inside=OUTPUT_FILES[:1] if args.no_html else OUTPUT_FILES)
-    scene = load_scene(args.scene)
+    scene = scene_argument(args.scene)
     r = run_demo(scene, kind=args.checker, out=args.output, n_train=args.n, seed=args.seed, time_limit=args.time,
                  html=not args.no_html)
     s = r.summary
