@@ -305,7 +305,7 @@ def test_view_bad_input_is_one_clear_line(demo_scene, pareto0, path_file, tmp_pa
         assert not out.exists()
         return r.stderr.strip()
 
-    assert run("--scene", "nowhere", "--html", str(out)).startswith("dcplan: error: nowhere: unknown scene name")
+    assert run("--scene", "nowhere", "--html", str(out)).startswith("dcplan: error: --scene: nowhere: unknown scene name")
     assert run("--scene", "paper/pareto-0", "--path", str(path_file), "--html", str(out)) == (
         f"dcplan: error: {path_file}: this path was made for scene 'demo' (fingerprint {demo_scene.fingerprint}), "
         f"not for scene 'paper/pareto-0' (fingerprint {pareto0.fingerprint}); view it with the scene it was planned in")
