@@ -287,7 +287,11 @@ def _listening_addresses(pid: int) -> list[str]:
     """Local addresses ``ip:port`` of the TCP sockets process ``pid`` listens on (from /proc)."""
     inodes = set()
     for fd in Path(f"/proc/{pid}/fd").iterdir():
-        m = re.fullmatch(r"socket:\[(\d+)\]", os.readlink(fd))
+        try:
+            target = os.readlink(fd)
+        except OSError:  # closed since the listing (the server is still starting)
+            continue
+        m = re.fullmatch(r"socket:\[(\d+)\]", target)
         if m:
             inodes.add(m.group(1))
     out = []
