@@ -53,6 +53,11 @@ VERSION = 2
 #: the start and goal (the model may wrongly call a free endpoint colliding). Measured on a
 #: 30-query pareto-0 stream: 1.0 rad 10.8 s, 2.0 rad 7.8-8.4 s, 3.0 rad 7.3-11.7 s in total.
 TRUST_RADIUS = 2.0
+#: Weight factor of certified edges in the search (< 1: proven routes are reused, so fewer new
+#: edges need ground truth). 50-query streams side by side, total / median s: pareto-0 0.5:
+#: 30.7 / 0.234, 0.2: 29.2 / 0.188, 0.1: 32.3 / 0.184; pareto-1 0.5: 10.2 / 0.081, 0.2: 7.6 / 0.071,
+#: 0.1: 7.4 / 0.068.
+CERTIFIED_DISCOUNT = 0.2
 #: Radius (rad) of ground truth's corrections (0: none). Off by default: on pareto-0 (50-query
 #: streams, one process, side by side) the roadmap with corrections took 32.3 s (radius 0.25) and
 #: 35.2 s (0.1) against 26.7 s and 31.3 s without; they block passages the model had right.
@@ -214,7 +219,7 @@ class LazyRoadmap:
         prior: Any = None,
         prior_resolution: float | None = None,
         neighbors: int = 10,
-        certified_discount: float = 0.5,
+        certified_discount: float = CERTIFIED_DISCOUNT,
         trust_radius: float = TRUST_RADIUS,
         hit_radius: float = HIT_RADIUS,
         grow_time: float = 0.25,
