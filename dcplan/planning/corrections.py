@@ -86,7 +86,11 @@ class Corrections:
         d = self._m @ (q * q) - 2.0 * (self._mx @ q) + self._c
         return bool(d.min() < 0.0)
 
-    def learn(self, ground_truth: Any, x: NDArray[np.float64]) -> None:
-        """Add ``x``, which ``ground_truth`` found colliding, with the masks it names (if it can)."""
+    def learn(self, ground_truth: Any, x: NDArray[np.float64]) -> bool:
+        """Add ``x``, which ``ground_truth`` found colliding, with the masks it names (if it can).
+
+        Returns whether ground truth was asked (naming the pairs costs it one check).
+        """
         masks_of = getattr(ground_truth, "collision_masks", None)
         self.add(x, masks_of(x) if masks_of is not None else np.zeros((0, self.dof), dtype=bool))
+        return masks_of is not None

@@ -76,6 +76,13 @@ MAX_FAILED_GROWTHS = 2
 ROUNDS_AFTER_GROWTH = 25
 
 
+def within(q: NDArray[np.float64], points: NDArray[np.float64], radius: float) -> NDArray[np.bool_]:
+    """Whether each state of ``q`` (N, dof) lies within ``radius`` rad of one of ``points`` (K, dof)."""
+    if len(points) == 0 or radius <= 0:
+        return np.zeros(len(q), dtype=bool)
+    return ((q[:, None, :] - points[None, :, :]) ** 2).sum(axis=2).min(axis=1) < radius**2
+
+
 class CorrectedChecker:
     """A learned checker corrected by ground truth: ``check(Q) -> bool[N]`` (True = collision).
 
@@ -103,15 +110,9 @@ class CorrectedChecker:
         self._gt_one = single_state_function(ground_truth)
         self.ground_truth_checks = 0
 
-    def _trusted(self, q: NDArray[np.float64]) -> NDArray[np.bool_]:
-        if len(self.anchors) == 0 or self.trust_radius <= 0:
-            return np.zeros(len(q), dtype=bool)
-        d2 = ((q[:, None, :] - self.anchors[None, :, :]) ** 2).sum(axis=2)
-        return d2.min(axis=1) < self.trust_radius**2
-
     def check(self, q: NDArray[np.float64]) -> NDArray[np.bool_]:
         q = np.asarray(q, dtype=np.float64).reshape(-1, self.anchors.shape[1])
-        trusted = self._trusted(q)
+        trusted = within(q, self.anchors, self.trust_radius)
         out = np.zeros(len(q), dtype=bool)
         if trusted.any():
             out[trusted] = np.asarray(self.ground_truth.check(q[trusted]), dtype=bool)
@@ -443,9 +444,7 @@ class LazyRoadmap:
         parts, owner = [], []
         for e in todo:
             q = edge_states(self.q[self.ea[e]], self.q[self.eb[e]], self.prior_resolution)
-            if self.trust_radius > 0:  # near the user's endpoints ground truth decides, not the prior
-                d2 = ((q[:, None, :] - ends[None]) ** 2).sum(axis=2).min(axis=1)
-                q = q[d2 >= self.trust_radius**2]
+            q = q[~within(q, ends, self.trust_radius)]  # near the user's endpoints ground truth decides
             parts.append(q)
             owner.append(np.full(len(q), e))
         q, owner_of = np.concatenate(parts), np.concatenate(owner)
@@ -468,9 +467,8 @@ class LazyRoadmap:
         """A state ground truth found colliding becomes a correction (naming its pairs costs a check)."""
         if self.corrections.radius <= 0:  # corrections off: nothing to learn
             return
-        if hasattr(ground_truth, "collision_masks"):
+        if self.corrections.learn(ground_truth, x):
             rep.ground_truth_checks["corrections"] += 1
-        self.corrections.learn(ground_truth, x)
 
     def _vertices_collide(self, path: list[int], ground_truth: Any, gt_one: Any, rep: QueryReport) -> bool:
         bad = False
