@@ -477,9 +477,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
     if args.certify is not None:  # before any model is loaded or trained
         from .planning.certify import validate_strategy
 
-        validate_strategy(args.certify)
-        if not (np.isfinite(args.time) and args.time > 0):
-            raise DcplanError(f"--time: expected a positive finite number of seconds, got {args.time}")
+        validate_strategy(args.certify)  # (--time is checked by its argument type, _seconds)
     checker, label = load_checker(args.checker, scene, args.threshold)
     if args.certify is not None:
         return _plan_certified(args, scene, preset, checker, label)
@@ -827,8 +825,6 @@ def cmd_bench_plan(args: argparse.Namespace) -> int:
     strategies = args.certify or []
     if args.persistent and not strategies:
         raise DcplanError("--persistent applies to --certify roadmap|lazyprm")
-    if strategies and not (np.isfinite(args.time) and args.time > 0):  # before any model is loaded
-        raise DcplanError(f"--time: expected a positive finite number of seconds, got {args.time}")
     entries = []
     for spec in [c.strip() for c in args.checkers.split(",") if c.strip()]:
         checker, _ = load_checker(spec, scene)
