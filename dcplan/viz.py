@@ -54,6 +54,8 @@ from .world import quiet_pybullet_import
 ARM_COLORS = (0x2F6FD6, 0x2CA02C, 0x8E5CC7, 0x13A8B8, 0xD45AB0, 0x6B8E23, 0x1F3F8F, 0x9C7A2C)
 BASE_COLOR = 0x4A4A4A  # every arm's fixed base (URDF link_0)
 COLLISION_COLOR = 0xFF1A1A  # links in collision under ground truth
+GRAZE_COLOR = 0xFF9900  # where exact certification found the path too close to certify
+GRAZE_RADIUS = 0.04  # metres, the marker sphere at such a place
 OBSTACLE_COLOR = 0xE39A2D  # boxes and spheres
 FLOOR_COLOR = 0xC9CCD1
 BACKGROUND_RGB = (0.96, 0.97, 0.98)  # uniform background, top and bottom of meshcat's gradient
@@ -91,6 +93,7 @@ class Drawing:
     colliding: NDArray[np.bool_]
     fps: float
     coarsened_from: int = 0
+    grazes: int = 0  # places marked where the path could not be certified (exact verification)
 
     @property
     def animated(self) -> bool:
@@ -120,6 +123,7 @@ class Drawing:
             "waypoint_frames": self.waypoint_frames.tolist(),
             "colliding_frames": self.colliding_frames.tolist(),
             "coarsened_from": self.coarsened_from,
+            "grazes": self.grazes,
         }
 
 
@@ -346,6 +350,7 @@ def draw(
     trace: bool = True,
     collisions: bool = True,
     max_frames: int = 6000,
+    grazes: Sequence[tuple[ArrayLike, tuple[int, int]]] = (),
 ) -> Drawing:
     """Build the meshcat commands that show ``scene`` and, optionally, a path through it.
 
@@ -361,6 +366,9 @@ def draw(
             path of more waypoints than that is shown by an even sample of them (see
             :func:`interpolate`; ``Drawing.coarse``), each of its frames drawn red where any
             waypoint it stands for collides.
+        grazes: places exact certification could not certify (its ``grazes``): each a
+            configuration (dof,) and the ``(arm, link)`` that passes too close there, marked by
+            an orange sphere at that link's centre of mass.
 
     Raises:
         ConfigurationError: waypoints of the wrong shape or outside the joint limits.
@@ -457,9 +465,15 @@ def draw(
         if trace and len(w) >= 2:
             flange = poses[:, a, -1, :3, 3]  # (F, 3)
             rec.set_line(rec.path("traces", f"arm_{a}"), flange, arm_color(a))
+    for i, (q, (arm, link)) in enumerate(grazes):
+        pose = Kinematics(scene).link_poses(scene.validate_configurations(q, "grazes")[0])[arm, link]
+        mark = rec.path("grazes", f"{i}")
+        rec.set_object(mark, g.Sphere(GRAZE_RADIUS), g.MeshLambertMaterial(color=GRAZE_COLOR))
+        rec.set_transform(mark, homogeneous(np.eye(3), pose[:3, 3] + pose[:3, :3] @ chain.links[link].com_xyz))
     if animated:
         rec.set_animation(animation, play=True, repetitions=1)
-    return Drawing(scene, tuple(rec.commands), frames, waypoint_frames, colliding, float(fps), len(w) if coarse else 0)
+    return Drawing(scene, tuple(rec.commands), frames, waypoint_frames, colliding, float(fps), len(w) if coarse else 0,
+                   len(grazes))
 
 
 # --------------------------------------------------------------------------- static HTML
@@ -511,6 +525,8 @@ def html(drawing: Drawing) -> str:
             legend += f" (coarsened: {len(drawing.frames)} of {drawing.coarsened_from} waypoints shown)"
         legend += f" &middot; <span style='color:#d00'>red</span>: in collision in {n_hit} frames" if n_hit else \
                   " &middot; collision-free under ground truth"
+    if drawing.grazes:
+        legend += f" &middot; <span style='color:#f90'>orange</span>: {drawing.grazes} places not certifiable"
     packed, meshes = _packed(drawing)
     commands = ",\n".join(f'"{c}"' for c in packed)
     mesh_json = _script_json(meshes)

@@ -62,6 +62,30 @@ def test_matches_reference_with_self_and_floor_rules(demo_scene, rules):
 
 
 def test_known_configurations(demo_scene):
+    """Configurations whose answer follows from the geometry: two upright arms 3 m apart (iiwa reach
+    1.26 m) are free however they bend; a sphere at a link frame collides until the arm bends away;
+    arms 0.3 m apart are free upright and collide bent towards each other; a forearm below z = 0
+    collides only under the floor rule."""
+    from dcplan.kinematics import Kinematics
+    from dcplan.scene import Arm, Obstacle
+
+    upright = np.zeros(demo_scene.dof)
+    towards = upright.copy()
+    towards[[1, 8]] = 1.5  # both shoulders bend 1.5 rad, arm 1 is turned to face arm 0
+    down = upright.copy()
+    down[[1, 3]] = 2.0, -2.0  # shoulder forward, elbow back: the flange goes below the floor
+    apart = dataclasses.replace(demo_scene, arms=(Arm((-1.5, 0.0, 0.0), 0.0), Arm((1.5, 0.0, 0.0), np.pi)), obstacles=())
+    assert Kinematics(apart).link_poses(down[None])[0, 0, -1, 2, 3] < 0
+    q = np.stack([upright, towards, down])
+    np.testing.assert_array_equal(GroundTruth(apart).check(q), [False, False, False])
+    floor = dataclasses.replace(apart, collision=CollisionRules(floor=True))
+    np.testing.assert_array_equal(GroundTruth(floor).check(q), [False, False, True])
+    link4 = Kinematics(apart).link_poses(upright[None])[0, 0, 4, :3, 3]
+    sphere = dataclasses.replace(apart, obstacles=(Obstacle("sphere", tuple(link4), radius=0.05),))
+    np.testing.assert_array_equal(GroundTruth(sphere).check(q[:2]), [True, False])
+    close = dataclasses.replace(apart, arms=(Arm((-0.15, 0.0, 0.0), 0.0), Arm((0.15, 0.0, 0.0), np.pi)))
+    np.testing.assert_array_equal(GroundTruth(close).check(q[:2]), [False, True])
+
     gt = GroundTruth(demo_scene)
     q = uniform_samples(demo_scene, 200, 3)
     labels = gt.check(q)
@@ -79,3 +103,19 @@ def test_pool_equals_single_process(demo_scene):
     assert label(demo_scene, q[:0], workers=2).shape == (0,)
     with pytest.raises(ValueError, match="workers"):
         label(demo_scene, q, workers=0)
+
+
+def test_warm_pool_is_reused_across_calls(demo_scene):
+    """A LabelPool keeps its processes between calls (no new worker starts) and labels as one process does."""
+    from dcplan.groundtruth import LabelPool
+
+    q1, q2 = uniform_samples(demo_scene, 300, 5), uniform_samples(demo_scene, 200, 6)
+    gt = GroundTruth(demo_scene)
+    with LabelPool(demo_scene, 2) as pool:
+        workers = {w.pid for w in pool._pool._pool}
+        first = pool.label(q1, chunk=50)
+        second = pool.label(q2, chunk=50)
+        assert {w.pid for w in pool._pool._pool} == workers and len(workers) == 2
+    np.testing.assert_array_equal(first, gt.check(q1))
+    np.testing.assert_array_equal(second, gt.check(q2))
+    gt.close()

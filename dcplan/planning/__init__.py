@@ -5,6 +5,7 @@
 - :mod:`.presets`: planner presets in MoveIt's ``ompl_planning.yaml`` shape;
 - :mod:`.plan`: :func:`plan` -> :class:`PlanResult`;
 - :mod:`.verify`: dense ground-truth verification and repair;
+- :mod:`.exact`: exact certification of a path (clearances and a motion bound);
 - :mod:`.harvest`: the states a planner checked, saved as a labelled dataset.
 
 Importing this package imports OMPL (not PyBullet or torch).
@@ -24,11 +25,13 @@ from .plan import (
 )
 from .presets import DEFAULT_PRESET, PLANNERS, Preset, available_presets, load_preset
 from .space import JointSpace, interpolate_edge, segment_count
+from .exact import Certification, ExactCertifier, certify_path
 from .verify import (
     DEFAULT_VERIFY_FACTOR,
     Checked,
     RepairReport,
     Verification,
+    check_path,
     repair,
     verify_and_repair,
     verify_path,
@@ -39,9 +42,11 @@ __all__ = [
     "DEFAULT_VERIFY_FACTOR",
     "PLANNERS",
     "BatchedMotionValidator",
+    "Certification",
     "CheckCounts",
     "Checked",
     "CheckerValidity",
+    "ExactCertifier",
     "HarvestReport",
     "JointSpace",
     "PlanResult",
@@ -50,6 +55,8 @@ __all__ = [
     "RepairReport",
     "Verification",
     "available_presets",
+    "certify_path",
+    "check_path",
     "checker_name",
     "harvest",
     "harvested_dataset",

@@ -108,6 +108,31 @@ def verify_path(waypoints: Any, ground_truth: Any, resolution: float) -> Verific
     )
 
 
+#: Verification methods: ``discrete`` (every state at a resolution) or ``exact`` (the whole path,
+#: :mod:`.exact`: clearances and the motion bound).
+METHODS = ("discrete", "exact")
+
+
+def check_method(method: Any, name: str = "verification method") -> str:
+    """``method`` if it is one of :data:`METHODS`; PlanningError naming ``name`` otherwise."""
+    if method not in METHODS:
+        raise PlanningError(f"{name}: expected one of {', '.join(METHODS)}, got {method!r}")
+    return str(method)
+
+
+def check_path(waypoints: Any, ground_truth: Any, resolution: float, method: str = "discrete",
+               tolerance: float | None = None) -> Any:
+    """Verify a path with ``method``: :func:`verify_path` at ``resolution`` radians (discrete) or
+    :func:`~.exact.certify_path` with ``tolerance`` metres (exact; ``resolution`` unused).
+    Both verdicts have ``valid``, ``colliding_segments`` (exact: also the uncertifiable ones),
+    ``waypoint_collides``, ``states_checked``, ``seconds`` and ``as_dict()``."""
+    if check_method(method) == "discrete":
+        return verify_path(waypoints, ground_truth, resolution)
+    from .exact import DEFAULT_TOLERANCE, certify_path
+
+    return certify_path(waypoints, ground_truth, DEFAULT_TOLERANCE if tolerance is None else tolerance)
+
+
 def planning_resolution(scene: Scene, segment_fraction: float) -> float:
     """The planning resolution (radians) that ``segment_fraction`` gives in ``scene``."""
     return JointSpace(scene, segment_fraction).resolution
@@ -159,6 +184,8 @@ def repair(
     seed: int = 0,
     max_rounds: int = 4,
     preset: Any = "RRTConnect",
+    method: str = "discrete",
+    tolerance: float | None = None,
 ) -> tuple[NDArray[np.float64], RepairReport]:
     """Replan with ground truth the stretches of a path that collide under ground truth.
 
@@ -168,6 +195,8 @@ def repair(
     then verified again. When a stretch cannot be replanned in ``time`` seconds it is widened;
     as a last resort the whole path start -> goal is replanned. Returns the new waypoints (n, dof)
     and a report; ``report.valid`` is the final ground-truth verdict at ``resolution``.
+    With ``method="exact"`` verification is :func:`check_path`'s exact certification (``tolerance``
+    metres) and repair replans the segments that are not certified (colliding or grazing).
     """
     from .plan import plan
     from .presets import load_preset
@@ -180,7 +209,7 @@ def repair(
     extent = JointSpace(scene).space.getMaximumExtent()
     fraction = min(1.0, resolution / extent)
     report = RepairReport(attempted=False, valid=False)
-    v = verify_path(w, ground_truth, resolution)
+    v = check_path(w, ground_truth, resolution, method, tolerance)
     round_ = 0
     while not v.valid and round_ < max_rounds:
         report.attempted = True
@@ -217,7 +246,7 @@ def repair(
             prev = b
         pieces.append(w[prev:])
         w = np.concatenate([p for p in pieces if len(p)])
-        v = verify_path(w, ground_truth, resolution)
+        v = check_path(w, ground_truth, resolution, method, tolerance)
     report.rounds = round_
     report.valid = v.valid
     report.verification = v
@@ -262,6 +291,8 @@ def verify_and_repair(
     do_repair: bool = True,
     time: float = 2.0,
     seed: int = 0,
+    method: str = "discrete",
+    tolerance: float | None = None,
 ) -> Checked:
     """Verify a path densely with ground truth; with ``do_repair``, repair it when invalid.
 
@@ -271,11 +302,11 @@ def verify_and_repair(
     if do_repair:
         time = check_seconds(time, "repair time")
     w = np.asarray(waypoints, dtype=np.float64)
-    v = verify_path(w, ground_truth, resolution)
+    v = check_path(w, ground_truth, resolution, method, tolerance)
     if v.valid or not do_repair:
         return Checked(w, v.valid, v, None)
     try:
-        w2, rep = repair(scene, w, ground_truth, resolution, time=time, seed=seed)
+        w2, rep = repair(scene, w, ground_truth, resolution, time=time, seed=seed, method=method, tolerance=tolerance)
     except CollidingEndpointError:
         return Checked(w, False, v, RepairReport(attempted=True, valid=False))
     return Checked(w2 if rep.valid else w, rep.valid, v, rep)
