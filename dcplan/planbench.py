@@ -42,7 +42,8 @@ FIELDS = [
     "checker", "strategy", "preset", "problem", "run", "seed", "threshold", "status", "found", "gt_valid",
     "repaired", "success", "source", "plan_s", "verify_s", "repair_s", "total_s", "gt_s", "length_rad",
     "states", "motions", "motion_states", "gt_checks_verify", "gt_checks_repair", "gt_checks_plan",
-    "gt_checks_loop", "gt_checks_fallback", "rounds", "waypoints",
+    "gt_checks_loop", "gt_checks_fallback", "rounds", "waypoints", "max_false_free", "trust_endpoints_rad",
+    "trusted_states",
 ]
 STATUSES = ["exact solution", "approximate solution", "timeout", "start or goal invalid", "crash"]
 
@@ -55,6 +56,9 @@ class CheckerEntry:
     checker: Any
     threshold: float | None = None
     strategy: str | None = None  # a certify strategy (dcplan.planning.certify), or plan + verify + repair
+    trust_endpoints: float | None = None  # radians: states this near a problem's start or goal taken as free
+    max_false_free: float | None = None  # the EPS the threshold came from (calibration), for reports
+    recheck: float | None = None  # re-check found paths with the model at resolution / recheck, replan if they fail
 
     def activate(self) -> None:
         if self.threshold is not None:
@@ -89,8 +93,12 @@ def run_plan_benchmark(
     verify_factor: float | None = None,
     progress: bool = True,
     persistent: bool = False,
+    verify: str = "discrete",
 ) -> list[dict[str, Any]]:
     """Run the benchmark and (with ``out_dir``) write every output; return the run rows.
+
+    ``verify``: how ground truth checks each plain run's path, ``discrete`` (every state at the
+    verification resolution) or ``exact`` (:mod:`dcplan.planning.exact`); repair targets that verdict.
 
     Entries with a ``strategy`` run certified queries (:class:`~dcplan.planning.certify.Certifier`);
     with ``persistent`` a roadmap strategy keeps its memory across the problems (in order),
@@ -99,6 +107,11 @@ def run_plan_benchmark(
     from .planning import DEFAULT_VERIFY_FACTOR, JointSpace, load_preset, plan, set_ompl_log_level, verify_and_repair
 
     _check_request(runs, time, repair_time, repair)
+    from functools import partial
+
+    from .planning.verify import check_method
+
+    checked = partial(verify_and_repair, method=check_method(verify, "verify"))
     set_ompl_log_level("error")
     factor = DEFAULT_VERIFY_FACTOR if verify_factor is None else verify_factor
     preset_objs = [load_preset(p) for p in presets]
@@ -129,10 +142,11 @@ def run_plan_benchmark(
                                              time, run_seed)
                     else:
                         row = _one_run(scene, entry, exact_checker, preset, problems.starts[k], problems.goals[k],
-                                       time, run_seed, gt, resolution, repair, repair_time, plan, verify_and_repair)
+                                       time, run_seed, gt, resolution, repair, repair_time, plan, checked)
                     row.update(problem=k, run=run)
                     paths.append({"checker": entry.name, "preset": preset.name, "problem": k, "run": run,
                                   "verified": bool(row["success"]), "resolution_rad": resolution,
+                                  "verify": verify,
                                   "waypoints": row.pop("_final")})
                     rows.append(row)
                     if bar:
@@ -158,6 +172,8 @@ def _empty_row(entry: CheckerEntry, preset: Any, seed: int) -> dict[str, Any]:
         "states": 0, "motions": 0, "motion_states": 0,
         "gt_checks_verify": 0, "gt_checks_repair": 0, "gt_checks_plan": 0, "gt_checks_loop": 0,
         "gt_checks_fallback": 0, "rounds": 0, "waypoints": 0, "_final": [],
+        "max_false_free": "" if entry.max_false_free is None else entry.max_false_free,
+        "trust_endpoints_rad": "" if entry.trust_endpoints is None else entry.trust_endpoints, "trusted_states": 0,
     }
 
 
@@ -204,9 +220,20 @@ def _one_run(scene, entry, exact_checker, preset, start, goal, time, seed, gt, r
     gt_before = counter.n_checked
     gt_seconds = counter.seconds
     w = None
+    checker = entry.checker
+    if entry.trust_endpoints is not None and not exact_checker:
+        from .planning.endpoints import TrustedEndpoints
+
+        checker = TrustedEndpoints(checker, [start, goal], entry.trust_endpoints)
     try:
         t0 = _time.perf_counter()
-        r = plan(scene, entry.checker, start, goal, preset=preset, time=time, seed=seed, stop_on_first=True)
+        if entry.recheck is not None and not exact_checker:
+            from .planning.recheck import plan_rechecked
+
+            r = plan_rechecked(scene, checker, start, goal, factor=entry.recheck, preset=preset, time=time, seed=seed,
+                               stop_on_first=True)
+        else:
+            r = plan(scene, checker, start, goal, preset=preset, time=time, seed=seed, stop_on_first=True)
         row["plan_s"] = _time.perf_counter() - t0
         counts = r.counts.as_dict()
         row.update(states=counts["states"], motions=counts["motions"], motion_states=counts["motion_states"])
@@ -217,6 +244,7 @@ def _one_run(scene, entry, exact_checker, preset, start, goal, time, seed, gt, r
     except CollidingEndpointError:  # the checker calls the start or the goal (free under ground truth) in collision
         row["plan_s"] = _time.perf_counter() - t0
         row["status"] = "start or goal invalid"
+    row["trusted_states"] = int(getattr(checker, "trusted", 0))
     if exact_checker:
         row["gt_checks_plan"] = counter.n_checked - gt_before
     if w is None and do_repair:
@@ -263,6 +291,7 @@ def summarize(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
             "threshold": rs[0]["threshold"],
             "runs": len(rs),
             "found_rate": float(np.mean([r["found"] for r in rs])),
+            "endpoint_refusal_rate": float(np.mean([r["status"] == "start or goal invalid" for r in rs])),
             "invalid_path_rate": float(np.mean([not r["gt_valid"] for r in found])) if found else math.nan,
             "success_rate": float(np.mean([r["success"] for r in rs])),
             "success_rate_no_repair": float(np.mean([r["gt_valid"] for r in rs])),
@@ -416,8 +445,8 @@ def write_outputs(out: Path, scene: Scene, problems: ProblemSet, checkers: list[
         f"pipeline, not a ground-truth fallback; roadmap memory {'kept across problems' if persistent else 'empty at each run'}).",
         "",
         "| checker | preset | runs | found % | invalid-path % (no repair) | success % no repair | success % after repair/fallback "
-        "| learned % | plan s | verify s | repair s | total s | GT checks | GT s |",
-        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "| learned % | plan s | verify s | repair s | total s | GT checks | GT s | endpoint refused % |",
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     def f(v: float, pct: bool = False) -> str:
         return "-" if not math.isfinite(v) else (f"{100 * v:.0f}" if pct else f"{v:.3f}")
@@ -426,7 +455,7 @@ def write_outputs(out: Path, scene: Scene, problems: ProblemSet, checkers: list[
             f"| {s['checker']} | {s['preset']} | {s['runs']} | {f(s['found_rate'], True)} | {f(s['invalid_path_rate'], True)} "
             f"| {f(s['success_rate_no_repair'], True)} | {f(s['success_rate'], True)} | {f(s['learned_share'], True)} "
             f"| {f(s['median_plan_s'])} | {f(s['median_verify_s'])} | {f(s['median_repair_s'])} | {f(s['median_total_s'])} "
-            f"| {s['median_gt_checks']:.0f} | {f(s['median_gt_s'])} |"
+            f"| {s['median_gt_checks']:.0f} | {f(s['median_gt_s'])} | {f(s['endpoint_refusal_rate'], True)} |"
         )
     lines += ["", "![success](success.png)", "", "![times](times.png)", ""]
     atomic_write_text(out / "summary.md", "\n".join(lines))

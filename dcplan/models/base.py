@@ -12,7 +12,7 @@ trailing-underscore attributes and returns ``self``.
 Model file: safetensors (tensors only, never pickle), with one JSON header stored under the
 metadata key ``"dcplan"``::
 
-    {"format": "dcplan-model", "version": 1, "kind": "deepcollide",
+    {"format": "dcplan-model", "version": 1, "kind": "deepcollide", "code_version": 2,
      "hyperparameters": {...}, "threshold": 0.0,
      "features": {"type": "fk-com", "n_features": 63, "arms": 3, "robot": "kuka_iiwa/model.urdf"},
      "scene": {"name": "paper/pareto-0", "fingerprint": "...", "dof": 21},
@@ -147,6 +147,9 @@ class CollisionModel(ABC):
     """
 
     kind: ClassVar[str] = ""
+    #: Version of the kind's training code; bumped when it changes what a fit learns (part of the
+    #: model cache key, :func:`dcplan.cache.model_key`, and of the file's header).
+    code_version: ClassVar[int] = 1
     Hyperparameters: ClassVar[type[Any]]
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
@@ -162,6 +165,7 @@ class CollisionModel(ABC):
         self.hp = make_hyperparameters(self.Hyperparameters, hyperparameters, self.kind)
         self.kinematics = Kinematics(scene)
         self.training_summary_: dict[str, Any] = {}
+        self.calibration_: Any = None  # a dcplan.models.calibration.Calibration, set by calibrate()
         self._fitted = False
 
     # ----------------------------------------------------------------- public API
@@ -202,6 +206,7 @@ class CollisionModel(ABC):
         self.training_summary_.setdefault("n_train", len(dataset))
         self.training_summary_.setdefault("occupancy", float(dataset.occupancy))
         self.training_summary_.setdefault("dataset_source", dataset.source)
+        self.training_summary_.setdefault("data_digest", dataset.digest())
         self._fitted = True
         return self
 
@@ -250,6 +255,13 @@ class CollisionModel(ABC):
         """True if one configuration (dof,) radians is in collision."""
         return self.score_one(q) > self.threshold
 
+    def threshold_for(self, eps: Any) -> float:
+        """The threshold at which P(collides | the model says free) <= ``eps`` on the model's
+        calibration data (:mod:`dcplan.models.calibration`); ModelError if it has none."""
+        from .calibration import threshold_for
+
+        return threshold_for(self, eps)
+
     def save(self, path: str | Path) -> None:
         """Write the model to ``path`` (safetensors + JSON header), atomically."""
         from safetensors.numpy import save as st_save
@@ -260,6 +272,7 @@ class CollisionModel(ABC):
             "format": FORMAT,
             "version": VERSION,
             "kind": self.kind,
+            "code_version": self.code_version,
             "hyperparameters": self.hyperparameters,
             "threshold": self.threshold,
             "features": self._feature_definition(),
@@ -270,6 +283,8 @@ class CollisionModel(ABC):
             },
             "training": _jsonable(self.training_summary_),
         }
+        if self.calibration_ is not None:
+            header["calibration"] = self.calibration_.to_json()
         data = st_save(tensors, metadata={HEADER_KEY: json.dumps(header)})
         atomic_write_bytes(path, data)
 
@@ -485,6 +500,10 @@ def load_model(path: str | Path, scene: Scene | str | Path) -> CollisionModel:
     _, tensors = _read(path, tensors=True)
     model._load_tensors(tensors, header, str(path))
     model.training_summary_ = dict(header.get("training") or {})
+    from .calibration import from_json
+
+    model.calibration_ = from_json(header.get("calibration"), str(path))
+    model.path_ = str(path)
     model._fitted = True
     return model
 
@@ -528,9 +547,30 @@ def train_model(
     dataset: Any,
     settings: dict[str, Any] | None = None,
     progress: bool = False,
+    calibrate: bool = True,
     **fit_options: Any,
 ) -> CollisionModel:
     """Build a model of ``kind`` with ``settings`` and fit it on ``dataset``; the one place the
-    CLI and the benchmarks share. ``fit_options`` go to ``fit`` (e.g. ``labeller=`` for Fastron)."""
+    CLI and the benchmarks share. ``fit_options`` go to ``fit`` (e.g. ``labeller=`` for Fastron).
+
+    With ``calibrate`` the model's calibration (:mod:`dcplan.models.calibration`) is fitted on
+    held-out rows: its own validation split (DeepCollide), else 5 % of ``dataset`` kept out of
+    the fit (Fastron); not when that is under 20 rows (``calibrate(model, dataset)`` later)."""
+    from .calibration import calibrate as fit_calibration
+    from .calibration import held_out_rows
+
     model = make_model(kind, scene, **(settings or {}))
-    return model.fit(dataset, progress=progress, **fit_options)
+    if not calibrate:
+        return model.fit(dataset, progress=progress, **fit_options)
+    rows, hold_out = held_out_rows(model, len(dataset), seed=int(getattr(model.hp, "seed", 0)))
+    if rows is None:  # too few samples to calibrate on: fit on all, calibrate later
+        return model.fit(dataset, progress=progress, **fit_options)
+    fit_on = dataset
+    if hold_out:
+        keep = np.ones(len(dataset), dtype=bool)
+        keep[rows] = False
+        fit_on = dataset.subset(np.flatnonzero(keep))
+    model.fit(fit_on, progress=progress, **fit_options)
+    what = "validation split" if not hold_out else "rows held out of the fit"
+    fit_calibration(model, dataset.subset(rows), f"{len(rows)} {what} of {len(dataset)} {dataset.source} samples")
+    return model

@@ -198,7 +198,9 @@ def plan(
     one = single_state_function(checker)
     for what, q in (("start", q0), ("goal", q1)):
         if one(q):
-            raise CollidingEndpointError(f"{what} configuration is in collision according to the checker ({who})")
+            from .endpoints import refusal
+
+            raise CollidingEndpointError(refusal(what, checker, q, who))
     if ground_truth is not None and ground_truth is not checker:
         gt_one = single_state_function(ground_truth)
         for what, q in (("start", q0), ("goal", q1)):

@@ -1,0 +1,69 @@
+"""benchmarks/safety_curve.py --quick writes its outputs and they agree with each other (not
+timings); the recheck replans rather than return a path the model itself rejects finer."""
+
+from __future__ import annotations
+
+import csv
+import importlib.util
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dcplan.planning.recheck import plan_rechecked, recheck_path
+from dcplan.planning.verify import densify
+
+BENCH = Path(__file__).resolve().parents[1] / "benchmarks" / "safety_curve.py"
+
+
+def _bench():
+    spec = importlib.util.spec_from_file_location("safety_curve", BENCH)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.mark.slow
+def test_quick_run_outputs_are_consistent(tmp_path, monkeypatch):
+    monkeypatch.setenv("DCPLAN_CACHE", str(tmp_path / "cache"))
+    out = tmp_path / "out"
+    summary = _bench().main(["--quick", "--out", str(out)])
+    for name in ("runs.csv", "curve.csv", "summary.json", "summary.md", "found_valid.png", "calibration.png"):
+        assert (out / name).stat().st_size > 0, name
+    assert json.loads((out / "summary.json").read_text())["meta"]["quick"] is True
+    runs = list(csv.DictReader((out / "runs.csv").open()))
+    table = summary["curve"]
+    assert table and sum(t["runs"] for t in table) == len(runs)
+    for t in table:
+        assert t["runs"] == 2  # 2 problems x 1 run per knob
+        assert t["valid_pct"] <= t["found_pct"] <= 100 - t["refused_pct"] + 1e-9
+        mine = [r for r in runs if r["knob"] == t["knob"]]
+        assert 100 * np.mean([r["gt_valid"] == "True" for r in mine]) == pytest.approx(t["valid_pct"])
+    knobs = {t["knob"] for t in table}
+    assert any("+trust" in k for k in knobs) and all("+recheck4" in k for k in knobs)
+    assert {c["eps"] for c in summary["calibration"]} >= {0.01, 0.02, 0.05, 0.1}
+    for c in summary["calibration"]:
+        if c["reachable"]:
+            assert 0 <= c["measured"] <= 1 and c["says_free"] > 0
+    md = (out / "summary.md").read_text()
+    assert "| group | model | knob |" in md and "## Calibration on held-out data" in md
+
+
+def test_recheck_rejects_what_the_model_rejects_finer(demo_scene):
+    from dcplan.groundtruth import GroundTruth
+
+    gt = GroundTruth(demo_scene)
+    rng = np.random.default_rng(7)
+    q = rng.uniform(demo_scene.lower, demo_scene.upper, size=(400, demo_scene.dof))
+    lab = gt.check(q)
+    free, hit = q[~lab], q[lab]
+    # a two-waypoint path through a colliding state: a coarse check sees only the ends
+    path = np.array([free[0], hit[0], free[1]])
+    assert not recheck_path(gt, path, 10.0) or gt.check(path).any()
+    assert not recheck_path(gt, path, 0.05)
+    states, seg = densify(path, 0.05)
+    assert len(states) > 3 and seg[0] == -1
+    r = plan_rechecked(demo_scene, gt, free[0], free[1], factor=4, time=3.0, seed=1)
+    if r.exact:  # what it returns passes the finer check
+        assert recheck_path(gt, r.waypoints, r.resolution / 4) and "rechecked" in r.status
