@@ -6,8 +6,12 @@ Entries are written atomically, so a cache file is either complete or absent.
 
 from __future__ import annotations
 
+import dataclasses
+import hashlib
+import json
 import os
 from pathlib import Path
+from typing import Any
 
 from .dataset import Dataset, sample_uniform
 from .scene import Scene
@@ -36,12 +40,28 @@ def cached_uniform(scene: Scene, n: int, seed: int, workers: int | None = None, 
     return ds
 
 
-def model_path(scene: Scene, kind: str, n: int, seed: int, settings: dict | None = None) -> Path:
-    """Cache file of a ``kind`` model with ``settings`` fitted on ``cached_uniform(scene, n, seed)``."""
-    import hashlib
-    import json
+def model_key(scene: Scene, kind: str, n: int, seed: int, settings: dict | None = None) -> dict[str, Any]:
+    """What decides a cached model: the kind's code version and file format, every hyperparameter
+    as resolved (the given ``settings`` over the current defaults) and the training data's identity
+    (``cached_uniform(scene, n, seed)``). A changed default or training code gives another key."""
+    from .models.base import VERSION, make_hyperparameters, model_class
 
-    tag = hashlib.sha256(json.dumps(settings or {}, sort_keys=True, default=str).encode()).hexdigest()[:8]
+    cls = model_class(kind)
+    hp = make_hyperparameters(cls.Hyperparameters, dict(settings or {}), kind)
+    return {
+        "kind": kind,
+        "code_version": cls.code_version,
+        "format_version": VERSION,
+        "hyperparameters": dataclasses.asdict(hp),
+        "data": {"fingerprint": scene.fingerprint, "source": "uniform", "n": n, "seed": seed},
+    }
+
+
+def model_path(scene: Scene, kind: str, n: int, seed: int, settings: dict | None = None) -> Path:
+    """Cache file of a ``kind`` model with ``settings`` fitted on ``cached_uniform(scene, n, seed)``,
+    named by a digest of :func:`model_key`."""
+    key = model_key(scene, kind, n, seed, settings)
+    tag = hashlib.sha256(json.dumps(key, sort_keys=True, default=str).encode()).hexdigest()[:12]
     return cache_dir() / "models" / f"{scene.fingerprint}-{kind}-{tag}-n{n}-s{seed}.safetensors"
 
 
@@ -56,15 +76,29 @@ def cached_model(
 ):  # -> CollisionModel (import kept lazy: torch loads only when a model is needed)
     """A ``kind`` model fitted on ``n`` cached uniform samples: loaded if cached, else trained and cached.
 
-    Returns ``(model, trained)`` where ``trained`` says whether it was fitted just now.
+    Returns ``(model, trained)`` where ``trained`` says whether it was fitted just now; the model's
+    ``provenance_`` says the same and the file (see :func:`provenance`). A model trained here records
+    its :func:`model_key` in its header (``training.cache_key``).
     """
     from .models import load_model, train_model
 
     path = model_path(scene, kind, n, seed, settings)
     if path.exists():
-        return load_model(path, scene), False
+        model = load_model(path, scene)
+        model.provenance_ = {"trained_now": False, "path": str(path)}
+        return model, False
     data = cached_uniform(scene, n, seed, workers=workers, progress=progress)
     model = train_model(kind, scene, data, dict(settings or {}), progress=progress)
+    model.training_summary_["cache_key"] = model_key(scene, kind, n, seed, settings)
     path.parent.mkdir(parents=True, exist_ok=True)
     model.save(path)
+    model.provenance_ = {"trained_now": True, "path": str(path)}
     return model, True
+
+
+def provenance(model: Any) -> str:
+    """One line for a benchmark's log: whether ``model`` was trained now or loaded, and from where."""
+    p = getattr(model, "provenance_", None)
+    if not p:
+        return "trained now (not cached)"
+    return f"{'trained now, cached at' if p['trained_now'] else 'loaded from'} {p['path']}"

@@ -5,7 +5,10 @@ A dataset file holds:
 - ``collides``: (N,) bool ground-truth labels, True = in collision;
 - ``fingerprint``: the scene fingerprint (str) the labels belong to;
 - ``scene``: the scene name (str); ``source``: how the samples were drawn (str, e.g. "uniform");
-- ``seed``: the sampling seed (int, -1 when not applicable).
+- ``seed``: the sampling seed (int, -1 when not applicable);
+- ``clearance``: metres (float, 0 when absent): with a clearance, ``collides`` is True also where a
+  checked pair is closer than it (a safety margin, ``dcplan data --clearance``), and
+  ``collides_exact`` (N,) bool keeps the exact labels for evaluation.
 """
 
 from __future__ import annotations
@@ -41,6 +44,8 @@ class Dataset:
     scene: str = ""
     source: str = "uniform"
     seed: int = -1
+    clearance: float = 0.0  # metres: the labels' safety margin (0: exact labels)
+    collides_exact: NDArray[np.bool_] | None = None  # (N,) exact labels when clearance > 0
 
     def __post_init__(self) -> None:
         self.q = np.asarray(self.q, dtype=np.float64)
@@ -49,6 +54,15 @@ class Dataset:
             raise DatasetError(
                 f"q must be (N, dof) and collides (N,); got {self.q.shape} and {self.collides.shape}"
             )
+        if self.collides_exact is not None:
+            self.collides_exact = np.asarray(self.collides_exact, dtype=bool)
+            if self.collides_exact.shape != self.collides.shape:
+                raise DatasetError(f"collides_exact must be ({len(self.q)},); got {self.collides_exact.shape}")
+
+    @property
+    def exact(self) -> NDArray[np.bool_]:
+        """Exact labels (N,) bool: ``collides_exact`` with a clearance, else ``collides``."""
+        return self.collides if self.collides_exact is None else self.collides_exact
 
     def __len__(self) -> int:
         return len(self.q)
@@ -62,9 +76,20 @@ class Dataset:
         """Fraction of samples in collision (NaN when empty)."""
         return float(self.collides.mean()) if len(self) else float("nan")
 
+    def digest(self) -> str:
+        """A digest of the samples (fingerprint, configurations, labels): 16 hex digits."""
+        import hashlib
+
+        h = hashlib.sha256(self.fingerprint.encode())
+        h.update(np.ascontiguousarray(self.q).tobytes())
+        h.update(np.ascontiguousarray(self.collides).tobytes())
+        return h.hexdigest()[:16]
+
     def subset(self, index: NDArray[np.intp] | slice) -> "Dataset":
         """A new dataset holding the rows ``index``."""
-        return Dataset(self.q[index], self.collides[index], self.fingerprint, self.scene, self.source, self.seed)
+        exact = None if self.collides_exact is None else self.collides_exact[index]
+        return Dataset(self.q[index], self.collides[index], self.fingerprint, self.scene, self.source, self.seed,
+                       self.clearance, exact)
 
     def split(self, fraction: float, seed: int = 0) -> tuple["Dataset", "Dataset"]:
         """Shuffle with ``seed`` and split into (first ``fraction``, rest)."""
@@ -105,6 +130,8 @@ class Dataset:
             scene=np.array(self.scene),
             source=np.array(self.source),
             seed=np.array(self.seed, dtype=np.int64),
+            **({} if not self.clearance else {"clearance": np.array(float(self.clearance)),
+                                              "collides_exact": self.exact}),
         )
         atomic_write_bytes(path, buf.getvalue())
 
@@ -121,7 +148,8 @@ class Dataset:
                 if missing:
                     raise DatasetError(f"{path}: not a dcplan dataset (missing {', '.join(missing)})")
                 q, collides = z["q"], z["collides"]
-                meta = {k: z[k] for k in ("fingerprint", "scene", "source", "seed") if k in z.files}
+                meta = {k: z[k] for k in ("fingerprint", "scene", "source", "seed", "clearance", "collides_exact")
+                        if k in z.files}
         except (OSError, ValueError, zipfile.BadZipFile, EOFError, zlib.error) as exc:
             if isinstance(exc, DatasetError):
                 raise
@@ -140,6 +168,7 @@ class Dataset:
             _meta_text(meta, "scene", "", path),
             _meta_text(meta, "source", "uniform", path),
             _meta_seed(meta, path),
+            *_meta_clearance(meta, len(q), path),
         )
         if scene is not None:
             ds.check_scene(scene, path)
@@ -161,6 +190,9 @@ def concatenate(datasets: list[Dataset]) -> Dataset:
     fps = {d.fingerprint for d in datasets}
     if len(fps) != 1:
         raise DatasetError(f"datasets belong to different scenes (fingerprints {sorted(fps)})")
+    clearances = {d.clearance for d in datasets}
+    if len(clearances) != 1:
+        raise DatasetError(f"datasets have labels with different clearances ({sorted(clearances)} m); join like with like")
     sources = "+".join(dict.fromkeys(d.source for d in datasets))
     return Dataset(
         np.concatenate([d.q for d in datasets]),
@@ -169,6 +201,8 @@ def concatenate(datasets: list[Dataset]) -> Dataset:
         datasets[0].scene,
         sources,
         datasets[0].seed if len(datasets) == 1 else -1,
+        datasets[0].clearance,
+        None if not datasets[0].clearance else np.concatenate([d.exact for d in datasets]),
     )
 
 
@@ -180,10 +214,50 @@ def uniform_samples(scene: Scene, n: int, seed: int) -> NDArray[np.float64]:
     return rng.uniform(scene.lower, scene.upper, size=(n, scene.dof))
 
 
-def sample_uniform(scene: Scene, n: int, seed: int = 0, workers: int | None = None, progress: bool = False) -> Dataset:
-    """Draw ``n`` uniform configurations and label them with ground truth on ``workers`` processes."""
-    q = uniform_samples(scene, n, seed)
-    return Dataset(q, label(scene, q, workers=workers, progress=progress), scene.fingerprint, scene.name, "uniform", seed)
+def sample_uniform(scene: Scene, n: int, seed: int = 0, workers: int | None = None, progress: bool = False,
+                   clearance: float = 0.0, around: NDArray[np.float64] | None = None,
+                   radius: float | None = None) -> Dataset:
+    """Draw ``n`` uniform configurations and label them with ground truth on ``workers`` processes.
+
+    ``clearance`` (metres, >= 0): also label colliding where a checked pair is closer than it,
+    keeping the exact labels (``collides_exact``). ``around`` (dof,): draw in the joint-space
+    ball of ``radius`` radians (default 0.3) around it instead (source "around")."""
+    clearance = check_clearance(scene, clearance)
+    if around is not None:
+        from .planning.endpoints import samples_around
+
+        q, source = samples_around(scene, around, 0.3 if radius is None else radius, n, seed), "around"
+    else:
+        q, source = uniform_samples(scene, n, seed), "uniform"
+    y = label(scene, q, workers=workers, progress=progress, clearance=clearance)
+    if clearance > 0:
+        return Dataset(q, y[1], scene.fingerprint, scene.name, source, seed, clearance, y[0])
+    return Dataset(q, y, scene.fingerprint, scene.name, source, seed)
+
+
+#: An iiwa 7's reach from its base, metres (link lengths 0.36 + 0.42 + 0.40 + 0.126, rounded up).
+ARM_REACH = 1.35
+
+
+def scene_extent(scene: Scene) -> float:
+    """The largest distance between two points the scene's arms or obstacles can occupy, metres
+    (bases and obstacle centres, widened by an arm's reach at both ends): no clearance exceeds it."""
+    pts = np.array([a.base for a in scene.arms] + [o.position for o in scene.obstacles], dtype=np.float64)
+    span = float(np.sqrt(((pts[:, None] - pts[None]) ** 2).sum(-1)).max()) if len(pts) else 0.0
+    return span + 2 * ARM_REACH
+
+
+def check_clearance(scene: Scene, clearance: float, name: str = "--clearance") -> float:
+    """``clearance`` metres, finite, in [0, the scene's extent]; DatasetError naming ``name`` otherwise."""
+    try:
+        v = float(clearance)
+    except (TypeError, ValueError):
+        v = float("nan")
+    ext = scene_extent(scene)
+    if not (np.isfinite(v) and 0.0 <= v <= ext):
+        raise DatasetError(f"{name}: expected a distance in metres in [0, {ext:.2f}] (the extent of scene "
+                           f"{scene.name!r}), got {clearance!r}")
+    return v
 
 
 def _check_archive(path: Path) -> None:
@@ -234,6 +308,19 @@ def _meta_text(meta: dict[str, np.ndarray], key: str, default: str, path: Path) 
     if v.shape != () or v.dtype.kind != "U":
         raise DatasetError(f"{path}: field {key} must be a string, got a {v.dtype} array of shape {v.shape}")
     return str(v)
+
+
+def _meta_clearance(meta: dict[str, np.ndarray], n: int, path: Path) -> tuple[float, NDArray[np.bool_] | None]:
+    """The ``clearance`` (metres, a 0-d float >= 0) and ``collides_exact`` ((n,) bool) fields."""
+    if "clearance" not in meta:
+        return 0.0, None
+    v = meta["clearance"]
+    if v.shape != () or v.dtype.kind != "f" or not (np.isfinite(v) and v >= 0):
+        raise DatasetError(f"{path}: field clearance must be a distance in metres >= 0, got {v!r:.60}")
+    exact = meta.get("collides_exact")
+    if float(v) > 0 and (exact is None or exact.shape != (n,) or exact.dtype != bool):
+        raise DatasetError(f"{path}: field collides_exact must be a bool ({n},) array when clearance > 0")
+    return float(v), exact if float(v) > 0 else None
 
 
 def _meta_seed(meta: dict[str, np.ndarray], path: Path) -> int:

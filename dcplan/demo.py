@@ -33,32 +33,47 @@ DEMO_TEST = 2_000
 OUTPUT_FILES = ("path.json", "replay.html")
 
 
-#: Learned checkers the demo and ``dcplan plan --checker NAME`` train (or reuse) by name.
-DEFAULT_CHECKERS = ("deepcollide", "deepcollide-fast", "fastron")
+#: Learned checkers the demo and ``dcplan plan --checker NAME`` train (or reuse) by name: the
+#: named DeepCollide settings (:data:`dcplan.models.deepcollide.NAMED_SETTINGS`; kept in step by a
+#: test, so that this module does not import torch) and Fastron FK.
+DEFAULT_CHECKERS = ("deepcollide", "deepcollide-fast", "deepcollide-plus", "deepcollide-fast-plus", "fastron")
 
 
 def default_spec(name: str) -> tuple[str, dict[str, Any]]:
-    """(model kind, settings) of a name in :data:`DEFAULT_CHECKERS`: the paper's DeepCollide, the
-    fast DeepCollide (:data:`dcplan.models.deepcollide.FAST_SETTING`) or Fastron FK."""
-    if name == "deepcollide-fast":
-        from .models.deepcollide import FAST_SETTING
-
-        return "deepcollide", dict(FAST_SETTING)
+    """(model kind, settings) of a name in :data:`DEFAULT_CHECKERS`: the paper's DeepCollide, a
+    named DeepCollide setting (fast, plus) or Fastron FK."""
     if name in DEFAULT_CHECKERS:
-        return name, {}
+        from .models import named_model
+
+        return named_model(name)
     raise ValueError(f"checker: expected one of {', '.join(DEFAULT_CHECKERS)}, got {name!r}")
 
 
-def default_model_path(scene: Scene, name: str, n: int = DEMO_TRAIN, seed: int = 0) -> Path:
+def default_train_size(name: str) -> int:
+    """Uniform training samples the demo and ``dcplan plan --checker NAME`` use for ``name``:
+    :data:`DEMO_TRAIN`, or the size a named setting is meant for when it is meant for more than the
+    paper's 30,000 (deepcollide-plus, deepcollide-fast-plus)."""
+    kind, _ = default_spec(name)  # a known name
+    if kind != "deepcollide":
+        return DEMO_TRAIN
+    from .models.deepcollide import NAMED_SETTINGS
+
+    size = NAMED_SETTINGS[name][1]
+    return size if size > NAMED_SETTINGS["deepcollide"][1] else DEMO_TRAIN
+
+
+def default_model_path(scene: Scene, name: str, n: int | None = None, seed: int = 0) -> Path:
     """Where the cached model of :func:`default_model` lives."""
     kind, settings = default_spec(name)
-    return model_path(scene, kind, n, seed, settings)
+    return model_path(scene, kind, default_train_size(name) if n is None else n, seed, settings)
 
 
-def default_model(scene: Scene, name: str, n: int = DEMO_TRAIN, seed: int = 0, progress: bool = False) -> tuple[Any, bool]:
-    """The cached model named ``name`` (see :data:`DEFAULT_CHECKERS`) of ``scene``: (model, trained now)."""
+def default_model(scene: Scene, name: str, n: int | None = None, seed: int = 0,
+                  progress: bool = False) -> tuple[Any, bool]:
+    """The cached model named ``name`` (see :data:`DEFAULT_CHECKERS`) of ``scene`` fitted on ``n``
+    uniform samples (default :func:`default_train_size`): (model, trained now)."""
     kind, settings = default_spec(name)
-    return cached_model(scene, kind, n, seed, settings, progress=progress)
+    return cached_model(scene, kind, default_train_size(name) if n is None else n, seed, settings, progress=progress)
 
 
 @dataclass
@@ -72,7 +87,7 @@ def run_demo(
     scene: Scene,
     kind: str = "deepcollide",
     out: str | Path = "results/demo",
-    n_train: int = DEMO_TRAIN,
+    n_train: int | None = None,
     n_test: int = DEMO_TEST,
     seed: int = 0,
     time_limit: float = 5.0,
@@ -85,6 +100,7 @@ def run_demo(
 
     set_ompl_log_level("error")
     out = Path(out)
+    n_train = default_train_size(kind) if n_train is None else n_train
     t0 = time.perf_counter()
     log(f"[1/5] {n_train} uniform training samples of {scene.name} ({scene.dof} DoF), labelled by ground truth ...")
     train = cached_uniform(scene, n_train, seed, progress=True)
@@ -96,10 +112,17 @@ def run_demo(
     t1 = time.perf_counter()
     model, trained = default_model(scene, kind, n_train, seed, progress=True)
     t_train = time.perf_counter() - t1
+    # one-time work of the first small batch (kernel compilation on a fresh checkout, DeepCollide's
+    # first-layer table), timed apart so that neither the timings nor the planning time below include it
+    t_setup = time.perf_counter()
+    model.score_one(test.q[0])
+    model.score(test.q[:2])
+    t_setup = time.perf_counter() - t_setup
     c = confusion(model.collides(test.q), test.collides)
     timing = inference_timings(model, test.q, repeats=3)
     log(f"      held-out accuracy {100 * c.accuracy:.1f} % (TPR {100 * c.tpr:.1f} %, TNR {100 * c.tnr:.1f} %) on {len(test)} "
         f"samples; {timing['per_config_us']:.1f} us/config batched incl. FK; {'trained' if trained else 'loaded'} in {t_train:.1f} s")
+    log(f"      one-time set-up of the small-batch checker (kernel compilation, table build): {t_setup:.2f} s")
 
     gt = GroundTruth(scene)
     rng = np.random.default_rng(seed)
@@ -117,11 +140,18 @@ def run_demo(
         f"{len(result.waypoints)} waypoints, length {result.length:.2f} rad; {result.total_ground_truth_checks} "
         f"ground-truth checks ({', '.join(f'{k} {v}' for k, v in g.items() if v)})")
     verified = False
+    exact_verdict = None
     if result.found:
         v = verify_path(result.waypoints, gt, result.resolution)
         log(f"[5/5] independent ground-truth re-check at {v.resolution:.4f} rad ({v.states_checked} checks, "
             f"{v.seconds:.2f} s): {'collision-free' if v.valid else 'IN COLLISION'}")
         verified = v.valid
+        from .planning.exact import certify_path
+
+        ex = certify_path(result.waypoints, gt)
+        exact_verdict = ex.verdict
+        log(f"      exact certification between the states too ({ex.states_checked} checks, {ex.seconds:.2f} s): "
+            f"{ex.verdict}" + (f", closest {ex.min_clearance * 1000:.1f} mm" if ex.valid else ""))
     out.mkdir(parents=True, exist_ok=True)
     path_file = out / OUTPUT_FILES[0]
     data = path_json(scene, result, kind, "RRTConnect", seed, time_limit, start, goal)
@@ -137,7 +167,9 @@ def run_demo(
         "scene": scene.name, "fingerprint": scene.fingerprint, "checker": kind, "train_samples": n_train,
         "occupancy": train.occupancy, "accuracy": c.accuracy, "tpr": c.tpr, "tnr": c.tnr,
         "per_config_us": timing["per_config_us"], "model_trained_now": trained, "data_s": t_data, "train_s": t_train,
-        "found": result.found, "planning_s": result.seconds, "verified": verified, "source": result.source,
+        "found": result.found, "setup_s": t_setup, "planning_s": result.seconds, "verified": verified,
+        "exact_verdict": exact_verdict,
+        "source": result.source, "test_occupancy": test.occupancy,
         "ground_truth_checks": result.total_ground_truth_checks,
         "waypoints": len(result.waypoints), "total_s": time.perf_counter() - t0,
     }

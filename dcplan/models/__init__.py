@@ -9,18 +9,35 @@ from .base import (
     read_header,
     train_model,
 )
+from .calibration import Calibration, calibrate, threshold_for
 
 __all__ = [
     "MODEL_KINDS",
+    "Calibration",
     "CollisionModel",
     "DeepCollide",
     "FastronFK",
+    "calibrate",
     "load_model",
     "make_model",
     "model_class",
+    "named_model",
     "read_header",
+    "threshold_for",
     "train_model",
 ]
+
+
+def named_model(name: str) -> tuple[str, dict]:
+    """(kind, settings over the defaults) of a model kind ("deepcollide", "fastron") or a named
+    DeepCollide setting (:data:`dcplan.models.deepcollide.NAMED_SETTINGS`: "deepcollide-fast",
+    "deepcollide-plus"); ModelError if it is neither."""
+    if name.startswith("deepcollide-"):
+        from .deepcollide import named_setting
+
+        return "deepcollide", named_setting(name)
+    model_class(name)
+    return name, {}
 
 
 def __getattr__(name: str) -> object:

@@ -9,9 +9,11 @@ Network, for FK features x (N, D) metres:
 - block 2: Linear(E + W, W), BN, ReLU; Linear(W, W), BN, ReLU; Linear(W, 1); BatchNorm1d(1).
 
 Targets +1 (collision) / -1 (free), L1 loss with the collision term weighted by ``beta``; Adam
-with a cosine learning rate from ``lr`` to ``lr_min`` over ``epochs`` epochs; 95 / 5 fit /
-validation split; the epoch with the lowest validation loss is kept; training stops after
-``patience`` epochs without improvement. W (``width``) is 256 in the paper.
+with a cosine learning rate from ``lr`` at the first step to ``lr_min`` at the last step of epoch
+``epochs`` (:func:`cosine_lr`); 95 / 5 fit / validation split; the epoch with the lowest
+validation loss is kept; with ``patience`` > 0 training stops after that many epochs without
+improvement (default 0: the whole schedule, measured better, see :data:`NAMED_SETTINGS`).
+W (``width``) is 256 in the paper.
 
 Inference folds every BatchNorm into the Linear before it (float32), so the batched path is five
 GEMMs plus the encoding (no autograd: the folded tensors never require grad). Single states and
@@ -25,7 +27,7 @@ from __future__ import annotations
 import math
 import os
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
@@ -44,6 +46,40 @@ CHUNK = 8192  # configurations per inference chunk (bounds memory)
 #: paper's L 12 / W 256, with single-state checks ~3x and batched ones ~4x cheaper. L costs nothing
 #: at inference (the tabulated first layer reads 2 rows per feature whatever L is); W does.
 FAST_SETTING = {"L": 8, "width": 64}
+
+#: The recommended setting: the paper's network trained on 10x the paper's uniform samples
+#: (:data:`PLUS_TRAIN`) for 12 epochs (the same cosine schedule over 12 epochs: ~6,700 steps).
+#: Measured on paper/pareto-0..2 (seed 0, 5,000 test samples each; benchmarks/paper_pareto.py):
+#: 92.4 % mean accuracy (89.9 / 93.7 / 93.7), TPR 94.0 %, against the paper recipe's 87.1 % on 30k
+#: (84.6 / 88.5 / 88.3); on pareto-0, 100k samples x 20 epochs gave 88.5 %.
+#: Labelling 300k takes ~30-80 s on 2 cores; training is ~3.4M sample-epochs, ~2 min at the
+#: ~33 us per sample-epoch the paper network costs on 2 idle cores (far longer on a busy machine).
+PLUS_SETTING: dict[str, Any] = {"epochs": 12}
+PLUS_TRAIN = 300_000
+
+#: The fast network (:data:`FAST_SETTING`) with the recommended setting's data and epochs, at the
+#: fast setting's single-state cost: measured on paper/pareto-0..2 (seed 0) 90.3 % mean accuracy
+#: (87.4 / 92.0 / 91.5); on pareto-0 the fast setting gave 83.5 % on 30k and 86.2 % on 100k x 20.
+FAST_PLUS_SETTING: dict[str, Any] = {**FAST_SETTING, "epochs": 12}
+
+#: Named DeepCollide settings, selectable by name in ``dcplan train --model``, ``dcplan demo
+#: --checker`` and ``dcplan plan --checker``: name -> (settings over the defaults, the number of
+#: uniform training samples the setting is meant for). "deepcollide" is the paper's recipe (facts
+#: section 5): at most 50 epochs, Adam, cosine 1e-3 -> 1e-7 at the last step of epoch 50, 95 / 5
+#: split, best validation epoch kept, no early stopping (``patience`` 0; patience 20 is an option).
+NAMED_SETTINGS: dict[str, tuple[dict[str, Any], int]] = {
+    "deepcollide": ({}, 30_000),
+    "deepcollide-fast": (FAST_SETTING, 30_000),
+    "deepcollide-plus": (PLUS_SETTING, PLUS_TRAIN),
+    "deepcollide-fast-plus": (FAST_PLUS_SETTING, PLUS_TRAIN),
+}
+
+
+def named_setting(name: str) -> dict[str, Any]:
+    """The settings (over the defaults) of a name in :data:`NAMED_SETTINGS`; ModelError otherwise."""
+    if name not in NAMED_SETTINGS:
+        raise ModelError(f"deepcollide setting {name!r} is unknown; valid: {', '.join(NAMED_SETTINGS)}")
+    return dict(NAMED_SETTINGS[name][0])
 
 #: Batches up to this size (and single states) run the tabulated kernel
 #: (:mod:`dcplan.models.tabulated`); larger ones the exact GEMM path. Measured on pareto-0 (one
@@ -66,9 +102,13 @@ class DeepCollideHyperparameters:
     lr_min: float = 1e-7
     weight_decay: float = 0.0
     validation_fraction: float = 0.05
-    patience: int = 20  # epochs without a better validation loss before stopping (0: never)
+    patience: int = 0  # epochs without a better validation loss before stopping (0: never, the whole schedule)
     threads: int = 0  # torch threads (0: all cores; -1: auto_threads, faster on a busy machine)
     seed: int = 0
+    #: "l1": the paper's L1 on +-1 targets (scores saturate at +-1); "logistic": the logistic loss
+    #: on the same targets (scores are logits, so a score carries the model's uncertainty and the
+    #: calibration's threshold can trade free space for safety: dcplan.models.calibration).
+    loss: str = "l1"
 
     def validate(self, owner: str) -> None:
         checks = [
@@ -84,12 +124,16 @@ class DeepCollideHyperparameters:
             ("validation_fraction", 0 < self.validation_fraction < 1, "a number in (0, 1)"),
             ("patience", self.patience >= 0, "an integer >= 0"),
             ("threads", self.threads >= -1, "an integer >= -1"),
+            ("loss", self.loss in LOSSES, f"one of {', '.join(LOSSES)}"),
         ]
         for name, ok, expected in checks:
             if not ok:
                 raise ModelError(f"{owner} hyperparameter {name}: expected {expected}, got {getattr(self, name)!r}")
         check_bounds(owner, self, DEEPCOLLIDE_BOUNDS)
 
+
+#: Training losses (the ``loss`` setting).
+LOSSES = ("l1", "logistic")
 
 #: Upper bounds of the settings, checked before anything is allocated. Far above any useful value
 #: (paper: L 12, width 256, 50 epochs, lr 1e-3, sigma 1 /m for features of a few metres), low
@@ -100,6 +144,14 @@ DEEPCOLLIDE_BOUNDS: dict[str, tuple[float, float]] = {
     "batch_size": (2, 1 << 20), "lr": (0, 1.0), "weight_decay": (0, 1.0), "patience": (0, 100_000),
     "threads": (-1, 1024), "seed": (0, 2**32 - 1),
 }
+
+
+def cosine_lr(step: int, total: int, lr: float, lr_min: float) -> float:
+    """Learning rate of optimizer step ``step`` (0-based) of ``total``: a half cosine from ``lr``
+    at step 0 to ``lr_min`` at step ``total - 1`` (the last step of the last epoch)."""
+    if total <= 1:
+        return lr
+    return lr_min + 0.5 * (lr - lr_min) * (1.0 + math.cos(math.pi * min(step, total - 1) / (total - 1)))
 
 
 def auto_threads() -> int:
@@ -262,6 +314,8 @@ class DeepCollide(CollisionModel):
     """
 
     kind = "deepcollide"
+    #: 2: the learning rate reaches ``lr_min`` at the last step (was one step after it), patience 0.
+    code_version = 2
     Hyperparameters = DeepCollideHyperparameters
 
     def __init__(self, scene: Any, threshold: float = 0.0, **hyperparameters: Any) -> None:
@@ -276,17 +330,27 @@ class DeepCollide(CollisionModel):
         hp = self.hp
         return DeepCollideNet(self.n_features, hp.L, hp.sigma, hp.width)
 
+    def validation_index(self, n: int) -> NDArray[np.intp]:
+        """Rows of an ``n``-sample training set that training holds out for validation (the
+        split ``_train`` draws from ``seed``); the calibration's data (:mod:`.calibration`)."""
+        perm = np.random.default_rng(self.hp.seed).permutation(n)
+        return perm[: max(1, int(round(self.hp.validation_fraction * n)))]
+
     # ----------------------------------------------------------------- training
 
-    def _fit(self, x: NDArray[np.float64], y: NDArray[np.bool_], dataset: Any, progress: bool = False) -> dict[str, Any]:
+    def _fit(self, x: NDArray[np.float64], y: NDArray[np.bool_], dataset: Any, progress: bool = False,
+             on_epoch: Callable[[int, DeepCollideNet], None] | None = None) -> dict[str, Any]:
+        """``on_epoch(epoch, net)``, if given, is called after each epoch's validation with the
+        network in eval mode (epoch counts from 1), e.g. to follow held-out accuracy."""
         threads_before = torch.get_num_threads()
         torch.set_num_threads(self._threads())
         try:
-            return self._train(x, y, progress)
+            return self._train(x, y, progress, on_epoch)
         finally:
             torch.set_num_threads(threads_before)
 
-    def _train(self, x: NDArray[np.float64], y: NDArray[np.bool_], progress: bool) -> dict[str, Any]:
+    def _train(self, x: NDArray[np.float64], y: NDArray[np.bool_], progress: bool,
+               on_epoch: Callable[[int, DeepCollideNet], None] | None = None) -> dict[str, Any]:
         hp = self.hp
         t0 = time.perf_counter()
         torch.manual_seed(hp.seed)
@@ -309,10 +373,11 @@ class DeepCollide(CollisionModel):
         steps = n_fit // bs if n_fit % bs < 2 else n_fit // bs + 1  # no batch of 1 for BatchNorm
         opt = torch.optim.Adam(net.parameters(), lr=hp.lr, betas=(0.9, 0.999), weight_decay=hp.weight_decay)
         total = hp.epochs * steps
-        sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=total, eta_min=hp.lr_min)
 
-        def weighted_l1(out: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+        def weighted_l1(out: torch.Tensor, target: torch.Tensor) -> torch.Tensor:  # or logistic: hp.loss
             w = torch.where(target > 0, hp.beta, 1.0)
+            if hp.loss == "logistic":
+                return (w * nn.functional.softplus(-target * out)).mean()
             return (w * (out - target).abs()).mean()
 
         best_loss, best_epoch, best_state = math.inf, -1, None
@@ -329,20 +394,25 @@ class DeepCollide(CollisionModel):
                 run_loss = 0.0
                 for s in range(steps):
                     idx = order[s * bs : (s + 1) * bs] if s < steps - 1 else order[s * bs :]
+                    lr = cosine_lr(epoch * steps + s, total, hp.lr, hp.lr_min)
+                    for group in opt.param_groups:
+                        group["lr"] = lr
                     out = net.forward_encoded(enc_fit[idx])
                     loss = weighted_l1(out, y_fit[idx])
                     opt.zero_grad(set_to_none=True)
                     loss.backward()
                     opt.step()
-                    sched.step()
                     run_loss += loss.item() * len(idx)
                 net.eval()
                 with torch.inference_mode():
                     out_val = net.forward_encoded(enc_val)
                     val_loss = float(weighted_l1(out_val, y_val))
                     val_acc = float(((out_val > 0) == (y_val > 0)).float().mean())
-                rec = {"epoch": epoch + 1, "loss": run_loss / n_fit, "val_loss": val_loss, "val_accuracy": val_acc}
+                rec = {"epoch": epoch + 1, "loss": run_loss / n_fit, "val_loss": val_loss, "val_accuracy": val_acc,
+                       "lr_last": lr}  # lr of the epoch's last step
                 history.append(rec)
+                if on_epoch is not None:
+                    on_epoch(epoch + 1, net)
                 if val_loss < best_loss:
                     best_loss, best_epoch = val_loss, epoch + 1
                     best_state = {k: v.detach().clone() for k, v in net.state_dict().items()}
@@ -363,6 +433,7 @@ class DeepCollide(CollisionModel):
         return {
             "n_fit": n_fit,
             "n_validation": n_val,
+            "steps_per_epoch": steps,
             "epochs_run": len(history),
             "best_epoch": best_epoch,
             "best_validation_loss": best_loss,

@@ -40,7 +40,8 @@ from ..scene import list_scenes, load_scene, load_shipped_scene
 AXES = ("dof", "obstacles", "train_size", "pareto")
 KEYS = {"scenes", "train_sizes", "test_size", "data_seed", "repeats", "threads", "workers", "models"}
 TOP = KEYS | {"name", "description", "axis", "profiles"}
-KINDS = ("deepcollide", "fastron")
+#: Model kinds, and the named DeepCollide settings (a grid's values override the named ones).
+KINDS = ("deepcollide", "deepcollide-fast", "deepcollide-plus", "deepcollide-fast-plus", "fastron")
 #: Bounds checked before anything is allocated or trained, far above the shipped specs (at most
 #: 2,916 tasks, 3 values per hyperparameter, 1e5 training and 5,000 test samples, 1 repeat) and
 #: low enough that a typo (``repeats: 1e9``, a 1e7-point grid) is one error line, not a sweep
@@ -199,13 +200,14 @@ def _models(source: str, models: Any) -> tuple[dict[str, dict[str, list[Any]]], 
 
 def _check_hyperparameters(source: str, kind: str, grid: dict[str, list[Any]]) -> None:
     """Build one model per grid corner so unknown names and bad values fail before any work."""
-    from ..models import make_model
+    from ..models import make_model, named_model
 
     scene = load_scene("demo")
     for k, vals in grid.items():
         for v in vals:
             try:
-                make_model(kind, scene, **{k: v})
+                base, named = named_model(kind)
+                make_model(base, scene, **{**named, k: v})
             except DcplanError as exc:
                 raise _fail(source, f"models.{kind}.{k}", str(exc)) from None
 
