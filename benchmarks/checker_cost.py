@@ -13,7 +13,12 @@ Measured in one run on one scene (default ``paper/pareto-0``, 3 arms, 21 DoF):
    ground truth walks each edge in OMPL's bisection order and stops at the first collision;
 3. **RRTConnect**: median solve time over ``--pairs`` start/goal pairs that are free under ground
    truth (and every checker) with a colliding straight line, per checker, with the ratio to ground
-   truth; the learned checkers' paths are verified with ground truth afterwards (not timed);
+   truth. Two figures, side by side: **planning only** (solve() time; a learned checker's raw path
+   is mostly invalid under ground truth, so this ratio is not a speed-up of getting a usable path)
+   and **certified** (solve() + ground-truth verification at a quarter of the planning resolution +
+   repair of the colliding stretches with ground truth, ``dcplan.planning.verify_and_repair``, the
+   same for every checker, ground truth's own paths included; a query counts at the time limit when
+   no certified path comes out);
 4. **accuracy** of each learned checker on 5,000 uniform test samples.
 
 Learned models come from ``--deepcollide/--fast-deepcollide/--fastron FILE`` or are trained on
@@ -22,7 +27,12 @@ Inference runs on ``--threads`` torch threads (default 1: OMPL is single-threade
 ``OUT/checker_cost.json`` and ``OUT/checker_cost.md``. Timings are wall clock on a shared machine:
 read them with the load average printed beside them.
 
-    python benchmarks/checker_cost.py -o results/checker_cost
+    python benchmarks/checker_cost.py [--quick] -o results/checker_cost
+
+``--quick`` is a smoke run (a minute at most; what CI runs): the demo scene, tiny sizes and small
+models (``QUICK``, ``QUICK_MODELS``), one pass per measurement; its numbers say little. Settings
+differ from ``planning_success.py`` on purpose and are printed: Fastron FK here has beta 1, there
+beta 100 (the authors' example).
 """
 
 from __future__ import annotations
@@ -45,7 +55,7 @@ from dcplan.files import atomic_write_text
 from dcplan.groundtruth import GroundTruth
 from dcplan.metrics import confusion
 from dcplan.models.deepcollide import FAST_SETTING
-from dcplan.planning import JointSpace, install, plan, random_query, verify_path
+from dcplan.planning import DEFAULT_VERIFY_FACTOR, JointSpace, install, plan, random_query, verify_and_repair, verify_path
 from dcplan.planning.checkers import DOUBLING, LEADING_SINGLES
 from dcplan.scene import Scene, load_scene
 
@@ -63,6 +73,10 @@ FAST = {"sigma": 1.0, "beta": 1.0, **FAST_SETTING}  # L 8 / W 64: 83.6 % on pare
 #: Fastron FK: the authors' gamma and support budget; beta 1 (their example's beta 100 calls most of
 #: a 70 %-occupied scene a collision, which leaves few start/goal pairs free under it).
 FASTRON = {"gamma": 10.0, "beta": 1.0, "max_support_points": 3000, "max_updates": 5000}
+#: ``--quick``: the smoke run's sizes and its models (paper, fast, Fastron FK) instead of the above.
+QUICK = {"scene": "demo", "pairs": 2, "time": 3.0, "edges": 20, "states": 200, "train": 1500}
+QUICK_MODELS = ({"L": 4, "width": 32, "epochs": 6, "patience": 0}, {"L": 4, "width": 16, "epochs": 6, "patience": 0},
+                {"gamma": 10.0, "beta": 1.0, "max_support_points": 300, "max_updates": 600})
 
 
 def model_for(kind: str, settings: dict[str, Any], scene: Scene, path: str | None, n_train: int,
@@ -196,8 +210,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-fastron", action="store_true", help="leave Fastron FK out")
     ap.add_argument("--threads", type=int, default=1, help="torch threads for inference (default 1)")
     ap.add_argument("--seed", type=int, default=0, help="seed of samples, edges and queries")
+    ap.add_argument("--quick", action="store_true", help=f"a smoke run: {QUICK}, small models, one pass per timing")
     ap.add_argument("-o", "--output", type=Path, default=Path("results/checker_cost"), help="output folder")
     args = ap.parse_args(argv)
+    global REPEATS
+    models = (PAPER, FAST, FASTRON)
+    if args.quick:
+        for k, v in QUICK.items():
+            setattr(args, k, v)
+        models, REPEATS = QUICK_MODELS, 1
+    started = time.perf_counter()
 
     def log(msg: str) -> None:
         print(msg, flush=True)
@@ -207,17 +229,17 @@ def main(argv: list[str] | None = None) -> int:
     log(f"scene {scene.name} ({scene.dof} DoF), load average {os.getloadavg()}")
     checkers: dict[str, Any] = {"groundtruth": gt}
     log("models:")
-    checkers["deepcollide"] = model_for("deepcollide", PAPER, scene, args.deepcollide, args.train, args.seed, log)
-    checkers["deepcollide-fast"] = model_for("deepcollide", FAST, scene, args.fast_deepcollide, args.train, args.seed, log)
+    checkers["deepcollide"] = model_for("deepcollide", models[0], scene, args.deepcollide, args.train, args.seed, log)
+    checkers["deepcollide-fast"] = model_for("deepcollide", models[1], scene, args.fast_deepcollide, args.train, args.seed, log)
     if not args.no_fastron:
-        checkers["fastron"] = model_for("fastron", FASTRON, scene, args.fastron, args.train, args.seed, log)
+        checkers["fastron"] = model_for("fastron", models[2], scene, args.fastron, args.train, args.seed, log)
     import torch
 
     torch.set_num_threads(args.threads)
     for c in checkers.values():  # a model's own setting (default: all cores) would override it
         if hasattr(getattr(c, "hp", None), "threads"):
             c.hp.threads = args.threads
-    test = sample_uniform(scene, 5000, seed=args.seed + TEST_SEED_OFFSET)
+    test = sample_uniform(scene, 500 if args.quick else 5000, seed=args.seed + TEST_SEED_OFFSET)
     rows: dict[str, dict[str, Any]] = {}
     for name, c in checkers.items():
         row: dict[str, Any] = {"checker": name}
@@ -251,7 +273,7 @@ def main(argv: list[str] | None = None) -> int:
     for name, row in rows.items():
         c = checkers[name.split(" ")[0]]
         stages = row.get("stages", ())
-        times, solved, valid = [], 0, 0
+        times, certified_times, solved, valid, certified = [], [], 0, 0, 0
         for i, (a, b) in enumerate(pairs):
             r = plan(scene, c, a, b, time=args.time, seed=args.seed + i, simplify=False, interpolate=False,
                      name=name, stages=stages)
@@ -259,28 +281,44 @@ def main(argv: list[str] | None = None) -> int:
             solved += r.exact
             if r.exact:
                 valid += verify_path(r.waypoints, gt, r.resolution).valid
+                t0 = time.perf_counter()
+                chk = verify_and_repair(scene, r.waypoints, gt, r.resolution * DEFAULT_VERIFY_FACTOR,
+                                        time=args.time, seed=args.seed + i)
+                certified += chk.valid
+                certified_times.append(r.planning_seconds + time.perf_counter() - t0 if chk.valid else args.time)
+            else:
+                certified_times.append(args.time)
         rows[name]["rrtconnect"] = {
             "median_s": statistics.median(times), "mean_s": statistics.fmean(times), "solved": solved,
             "pairs": len(pairs), "valid_under_ground_truth": valid, "times_s": times,
+            "certified_median_s": statistics.median(certified_times), "certified": certified,
+            "certified_times_s": certified_times,
         }
-        log(f"  {name}: median {statistics.median(times):.3f} s, solved {solved}/{len(pairs)}, "
-            f"ground-truth valid {valid}")
+        log(f"  {name}: planning only median {statistics.median(times):.3f} s, solved {solved}/{len(pairs)}, "
+            f"ground-truth valid {valid}; certified (plan + verify + repair) median "
+            f"{statistics.median(certified_times):.3f} s, {certified} certified")
     g = rows["groundtruth"]
     for row in rows.values():
         row["single_state_ratio_to_gt"] = g["single_state_us"] / row["single_state_us"]
         row["motion_ratio_to_gt"] = g["motion"]["us_per_state"] / row["motion"]["us_per_state"]
-        row["rrtconnect_speedup_vs_gt"] = g["rrtconnect"]["median_s"] / row["rrtconnect"]["median_s"]
+        row["rrtconnect_speedup_vs_gt"] = g["rrtconnect"]["median_s"] / row["rrtconnect"]["median_s"]  # planning only
+        row["certified_speedup_vs_gt"] = g["rrtconnect"]["certified_median_s"] / row["rrtconnect"]["certified_median_s"]
 
     meta = {
         "scene": scene.name, "fingerprint": scene.fingerprint, "dof": scene.dof, "pairs": args.pairs,
-        "time_limit_s": args.time, "edges": args.edges, "train_samples": args.train,
+        "time_limit_s": args.time, "edges": args.edges, "train_samples": args.train, "quick": args.quick,
+        "models": {"deepcollide": models[0], "deepcollide-fast": models[1], "fastron": models[2]},
         "torch_threads": args.threads, "load_average_end": os.getloadavg(), "cpu_count": os.cpu_count(),
         "python": sys.version.split()[0], "platform": platform.platform(),
         "resolution_rad": JointSpace(scene).resolution, "bridge_overhead": bridge,
         "notes": f"per-state costs: fastest of {REPEATS} passes; single state: si.isValid through OMPL, FK included; motion: si.checkMotion through the "
                  "batched validator per interpolated state (ground truth: bisection order, early exit); "
-                 "RRTConnect: solve() time only (no simplification), unsolved counted at the limit",
+                 "RRTConnect planning only: solve() time (no simplification), unsolved counted at the limit, "
+                 "raw paths (the GT-valid column says how many are valid under ground truth); RRTConnect certified: "
+                 "solve() + ground-truth verification at 1/4 of the planning resolution + repair of colliding "
+                 "stretches with ground truth, for every checker; no certified path counted at the limit",
     }
+    meta["wall_s"] = time.perf_counter() - started
     args.output.mkdir(parents=True, exist_ok=True)
     atomic_write_text(args.output / "checker_cost.json", json.dumps({"meta": meta, "rows": rows}, indent=1) + "\n")
     md = markdown(meta, rows)
@@ -296,16 +334,19 @@ def markdown(meta: dict[str, Any], rows: dict[str, dict[str, Any]]) -> str:
         (
             f"Motion resolution {meta['resolution_rad']:.4f} rad; torch threads {meta['torch_threads']}; "
             f"load average at the end {tuple(round(x, 1) for x in meta['load_average_end'])} "
-            f"on {meta['cpu_count']} cores."
+            f"on {meta['cpu_count']} cores. Models: {meta['models']} "
+            f"(Fastron FK beta 1 here; planning_success.py uses the authors' beta 100)"
+            f"{'; --quick: a smoke run, tiny sizes' if meta['quick'] else ''}. The benchmark took {meta['wall_s']:.0f} s."
         ),
         "",
         (
             "| checker | accuracy | TPR | TNR | single state (us, via OMPL) | motion (us / checkMotion) "
             "| motion (us / interpolated state) "
             "| model alone, same batches (us/state) | model alone, batch 5000 (us/state) | validator overhead "
-            f"| RRTConnect median (s, {meta['pairs']} pairs) | solved | GT-valid | speed-up vs GT |"
+            f"| RRTConnect median, planning only (s, {meta['pairs']} pairs) | solved | GT-valid (raw path) "
+            "| speed-up vs GT, planning only | RRTConnect median, certified (s) | certified | speed-up vs GT, certified |"
         ),
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name, r in rows.items():
         m = r["motion"]
@@ -320,7 +361,8 @@ def markdown(meta: dict[str, Any], rows: dict[str, dict[str, Any]]) -> str:
             f"({100 * m['invalid_fraction']:.0f} % invalid) | {m['us_per_state']:.2f} "
             f"({m['states_per_edge']:.0f} states/edge) | {same} | {big} | {ov} | {rc['median_s']:.3f} | "
             f"{rc['solved']}/{rc['pairs']} | {rc['valid_under_ground_truth']}/{rc['solved']} | "
-            f"{r['rrtconnect_speedup_vs_gt']:.1f}x |"
+            f"{r['rrtconnect_speedup_vs_gt']:.1f}x | {rc['certified_median_s']:.3f} | {rc['certified']}/{rc['pairs']} | "
+            f"{r['certified_speedup_vs_gt']:.1f}x |"
         )
     b = meta["bridge_overhead"]
     lines += [

@@ -12,7 +12,10 @@ truth), and (3) planning success on the test problems (RRTConnect with the model
 found and ground-truth valid without repair, and after repair).
 
     python benchmarks/exploration_reuse.py [--scenes paper/pareto-0,paper/pareto-1,paper/pareto-2]
-        [--budget 30000] [--test-size 5000] [--time 10] [--out results/exploration_reuse]
+        [--budget 30000] [--test-size 5000] [--time 10] [--quick] [--out results/exploration_reuse]
+
+``--quick`` is a smoke run (a minute at most; what CI runs): one scene, tiny budgets, 2 problems
+per set and a small model (``QUICK``, ``QUICK_MODEL``); its numbers say little.
 
 Writes ``result.json`` and ``result.md`` (one table, per scene and mean) to ``--out``.
 """
@@ -21,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import time
 from pathlib import Path
@@ -39,6 +43,9 @@ from dcplan.problems import load_problems
 from dcplan.scene import load_scene
 
 PROBLEMS = Path(__file__).resolve().parent / "problems"
+#: ``--quick``: the smoke run's sizes, and its model (instead of the recommended setting).
+QUICK = {"scenes": "paper/pareto-0", "budget": 800, "test_size": 300, "time": 2.0, "problems": 2}
+QUICK_MODEL = {"L": 4, "width": 32, "epochs": 8, "patience": 0, "threads": 1}
 
 
 def harvest_planning(scene, problems, gt: GroundTruth, limit: int, time_limit: float, seed: int) -> Dataset:
@@ -66,11 +73,22 @@ def accuracy(model, ds: Dataset) -> dict[str, float]:
     return {"accuracy": c.accuracy, "tpr": c.tpr, "tnr": c.tnr}
 
 
-def study_scene(name: str, budget: int, test_size: int, time_limit: float, seed: int) -> dict:
+def _first(problems, k: int | None):
+    """The first ``k`` problems of a set (all when ``k`` is None)."""
+    import dataclasses
+
+    if k is None:
+        return problems
+    return dataclasses.replace(problems, starts=problems.starts[:k], goals=problems.goals[:k],
+                               gt_plan_seconds=tuple(problems.gt_plan_seconds[:k]))
+
+
+def study_scene(name: str, budget: int, test_size: int, time_limit: float, seed: int,
+                model_settings: dict | None = None, n_problems: int | None = None) -> dict:
     scene = load_scene(name)
     stem = name.split("/")[-1]
-    train_p = load_problems(PROBLEMS / f"{stem}-train.json", scene)
-    test_p = load_problems(PROBLEMS / f"{stem}-test.json", scene)
+    train_p = _first(load_problems(PROBLEMS / f"{stem}-train.json", scene), n_problems)
+    test_p = _first(load_problems(PROBLEMS / f"{stem}-test.json", scene), n_problems)
     gt = GroundTruth(scene)
     t0 = time.perf_counter()
     harvest = harvest_planning(scene, train_p, gt, budget, time_limit, seed)
@@ -90,7 +108,7 @@ def study_scene(name: str, budget: int, test_size: int, time_limit: float, seed:
     entries = []
     for key, ds in sets.items():
         t1 = time.perf_counter()
-        model = train_model("deepcollide", scene, ds, {"seed": seed})
+        model = train_model("deepcollide", scene, ds, {**(model_settings or {}), "seed": seed})
         row = {"train_size": len(ds), "train_s": time.perf_counter() - t1,
                "uniform_test": accuracy(model, uniform_test), "query_states": accuracy(model, query)}
         result["arms"][key] = row
@@ -147,27 +165,40 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--test-size", type=int, default=5000, help="uniform test samples and query states per scene")
     ap.add_argument("--time", type=float, default=10.0, help="planning time limit per run, seconds")
     ap.add_argument("--seed", type=int, default=0, help="seed of data, training and planning")
+    ap.add_argument("--problems", type=int, default=None, help="use the first K train and test problems (default all)")
+    ap.add_argument("--quick", action="store_true", help=f"a smoke run: {QUICK}, a small model {QUICK_MODEL}")
     ap.add_argument("--out", type=Path, default=Path("results/exploration_reuse"), help="output folder")
     args = ap.parse_args(argv)
+    settings: dict = {}
+    if args.quick:
+        for k, v in QUICK.items():
+            setattr(args, k, v)
+        settings = dict(QUICK_MODEL)
     set_ompl_log_level("error")
+    started = time.perf_counter()
     results = []
     for name in [s.strip() for s in args.scenes.split(",") if s.strip()]:
         print(f"{name}: harvesting, training 3 models, planning on the test problems ...", flush=True)
-        results.append(study_scene(name, args.budget, args.test_size, args.time, args.seed))
+        results.append(study_scene(name, args.budget, args.test_size, args.time, args.seed, settings, args.problems))
         print(table(results[-1:]), flush=True)
+    wall = time.perf_counter() - started
+    model = f"DeepCollide {settings} (--quick: a smoke run, tiny sizes)" if args.quick else "DeepCollide L=12, beta=1, sigma=1"
     text = "\n".join([
         "# Exploration reuse: uniform vs harvested training data at an equal ground-truth budget",
         "",
-        f"Budget {args.budget} labels per training set; DeepCollide L=12, beta=1, sigma=1; test: {args.test_size} uniform "
+        f"Budget {args.budget} labels per training set; {model}; test: {args.test_size} uniform "
         f"samples and up to {args.test_size} states that ground-truth RRTConnect queried on the test problems; planning: "
         f"RRTConnect, {args.time} s limit, test problems of benchmarks/problems/. (b) holds at most half the budget in "
-        f"harvested states. Machine: {platform.machine()} {platform.processor()}.",
+        f"harvested states; {'the first %d' % args.problems if args.problems else 'all'} problems of each set. "
+        f"Machine: {platform.machine()} {platform.processor()}, {os.cpu_count()} cores; the benchmark took {wall:.0f} s.",
         "",
         table(results),
         "",
     ])
     args.out.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(args.out / "result.json", json.dumps(results, indent=1))
+    atomic_write_text(args.out / "result.json", json.dumps({"results": results, "settings": {
+        **{k: getattr(args, k) for k in ("scenes", "budget", "test_size", "time", "seed", "problems", "quick")},
+        "model": settings or "recommended"}, "wall_s": wall}, indent=1))
     atomic_write_text(args.out / "result.md", text)
     print(text)
     return {"results": results}

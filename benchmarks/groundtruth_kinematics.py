@@ -13,7 +13,10 @@ Targets: batched FK >= 50x faster than the PyBullet loop; pool within 1.3x of
 (single-process time / cores).
 
     python benchmarks/groundtruth_kinematics.py [--scene paper/pareto-0] [--n-gt 4000]
-        [--workers K] [--batch 4096] [--repeats 5] [--out results/groundtruth_kinematics]
+        [--workers K] [--batch 4096] [--repeats 5] [--quick] [--out results/groundtruth_kinematics]
+
+``--quick`` is a smoke run (seconds; what CI runs): the demo scene, tiny sizes (``QUICK``); its
+ratios say little, the full run measures.
 """
 
 from __future__ import annotations
@@ -58,6 +61,10 @@ def pybullet_fk_loop(world: World, q: np.ndarray) -> np.ndarray:
     return out
 
 
+#: ``--quick``: the settings of the smoke run.
+QUICK = {"scene": "demo", "n_gt": 200, "n_loop": 100, "batch": 512, "workers": 2, "repeats": 1}
+
+
 def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scene", default="paper/pareto-0", help="scene name or file")
@@ -66,8 +73,13 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--batch", type=int, default=4096, help="batch size of our batched FK")
     ap.add_argument("--workers", type=int, default=None, help="pool processes (default: all cores)")
     ap.add_argument("--repeats", type=int, default=5, help="runs per timing; the median is reported")
+    ap.add_argument("--quick", action="store_true", help=f"a smoke run in seconds: {QUICK}")
     ap.add_argument("--out", type=Path, default=Path("results/groundtruth_kinematics"), help="output folder")
     args = ap.parse_args(argv)
+    if args.quick:
+        for k, v in QUICK.items():
+            setattr(args, k, v)
+    started = time.perf_counter()
 
     scene = load_scene(args.scene)
     workers = args.workers or default_workers()
@@ -98,7 +110,7 @@ def main(argv: list[str] | None = None) -> dict:
         "obstacles": len(scene.obstacles),
         "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores",
         "settings": {"n_gt": args.n_gt, "workers": workers, "fk_batch": args.batch, "n_loop": args.n_loop,
-                     "repeats": args.repeats, "statistic": "median"},
+                     "repeats": args.repeats, "statistic": "median", "quick": args.quick},
         "groundtruth_single_us": t_single * us,
         "groundtruth_pool_us": t_pool * us,
         "groundtruth_pool_cold_us": t_cold * us,
@@ -113,10 +125,12 @@ def main(argv: list[str] | None = None) -> dict:
         "fk_speedup": result["fk_speedup"] >= 50.0,
         "pool_vs_ideal": result["pool_vs_ideal"] <= 1.3,
     }
+    result["wall_s"] = time.perf_counter() - started
     table = "\n".join([
         f"# Ground truth and FK on {scene.name} ({scene.dof} DoF, {len(scene.obstacles)} obstacles)",
         "",
-        f"Machine: {result['machine']}. Medians of {args.repeats} runs.",
+        f"Machine: {result['machine']}. Medians of {args.repeats} runs"
+        f"{' (--quick: a smoke run, tiny sizes)' if args.quick else ''}; the benchmark took {result['wall_s']:.1f} s.",
         "",
         "| what | us / configuration | settings |",
         "|---|---:|---|",

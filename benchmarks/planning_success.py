@@ -11,7 +11,12 @@ combined ``summary.md`` / ``summary.json`` to ``--out``.
 
     python benchmarks/planning_success.py [--scenes paper/pareto-0,paper/pareto-1,paper/pareto-2]
         [--presets RRTConnect,RRT,PRM] [--runs 1] [--time 10] [--train 30000]
-        [--thresholds -0.5,0,0.5,1] [--out results/planning_success]
+        [--thresholds -0.5,0,0.5,1] [--quick] [--out results/planning_success]
+
+``--quick`` is a smoke run (a minute at most; what CI runs): one 2-arm scene, 2 problems, RRTConnect,
+tiny models (``QUICK``, ``QUICK_MODELS``); its numbers say little. Settings differ from
+``checker_cost.py`` on purpose and are printed: Fastron FK here is the authors' example (beta 100),
+there beta 1.
 
 Targets: DeepCollide with repair succeeds at least as often as ground-truth planning, with a
 median total time (plan + verify + repair) at most 1/3 of ground truth's, in the same run.
@@ -22,6 +27,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import platform
 from collections import defaultdict
 from pathlib import Path
@@ -37,6 +43,21 @@ from dcplan.scene import load_scene
 
 PROBLEMS = Path(__file__).resolve().parent / "problems"
 FASTRON = {"gamma": 10, "beta": 100, "max_support_points": 3000, "max_updates": 5000}
+#: ``--quick``: the smoke run's sizes, and its models (DeepCollide, Fastron FK) instead of the above.
+QUICK = {"scenes": "paper/dof-2arms-0", "presets": "RRTConnect", "time": 2.0, "train": 1500, "thresholds": "0,1",
+         "problems": 2}
+QUICK_MODELS = ({"L": 4, "width": 32, "epochs": 8, "patience": 0, "threads": 1},
+                {"gamma": 10, "beta": 100, "max_support_points": 500, "max_updates": 1000})
+
+
+def _load(scene, name: str, k: int | None):
+    """The scene's shipped test problems, the first ``k`` of them (all when ``k`` is None)."""
+    import dataclasses
+
+    ps = load_problems(PROBLEMS / f"{name.split('/')[-1]}-test.json", scene)
+    if k is None:
+        return ps
+    return dataclasses.replace(ps, starts=ps.starts[:k], goals=ps.goals[:k], gt_plan_seconds=tuple(ps.gt_plan_seconds[:k]))
 
 
 def _agg(rows: list[dict]) -> dict:
@@ -64,8 +85,18 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--certify", default=None, metavar="S,S,...",
                     help="instead: certified single queries with these strategies (e.g. groundtruth,roadmap,repair,"
                          "lazyprm; dcplan.planning.certify), each from an empty memory, with break-even costs")
+    ap.add_argument("--problems", type=int, default=None, help="use the first K test problems (default all)")
+    ap.add_argument("--quick", action="store_true", help=f"a smoke run: {QUICK}, small models {QUICK_MODELS}")
     ap.add_argument("--out", type=Path, default=Path("results/planning_success"))
     args = ap.parse_args(argv)
+    args.models = ({}, FASTRON)
+    if args.quick:
+        for k, v in QUICK.items():
+            setattr(args, k, v)
+        args.models = QUICK_MODELS
+    import time as _time
+
+    args.started = _time.perf_counter()
     if args.certify:
         return certified(args)
     presets = [p for p in args.presets.split(",") if p]
@@ -73,10 +104,10 @@ def main(argv: list[str] | None = None) -> dict:
     all_rows, knob_rows = [], []
     for name in [s for s in args.scenes.split(",") if s]:
         scene = load_scene(name)
-        problems = load_problems(PROBLEMS / f"{name.split('/')[-1]}-test.json", scene)
+        problems = _load(scene, name, args.problems)
         print(f"{name}: models (cached under .dcplan-cache/models) ...", flush=True)
-        dc, _ = cached_model(scene, "deepcollide", args.train, args.seed, {}, progress=True)
-        fk, _ = cached_model(scene, "fastron", args.train, args.seed, FASTRON, progress=True)
+        dc, _ = cached_model(scene, "deepcollide", args.train, args.seed, args.models[0], progress=True)
+        fk, _ = cached_model(scene, "fastron", args.train, args.seed, args.models[1], progress=True)
         entries = [CheckerEntry("groundtruth", GroundTruth(scene)), CheckerEntry("deepcollide", dc),
                    CheckerEntry("fastron", fk)]
         out = args.out / name.replace("/", "_")
@@ -104,13 +135,16 @@ def main(argv: list[str] | None = None) -> dict:
     lines = [
         "# Planning with learned checkers vs ground truth",
         "",
-        f"Scenes {args.scenes}; 10 test problems each (benchmarks/problems/*-test.json), {args.runs} run(s) per problem, "
+        f"Scenes {args.scenes}; {args.problems or 10} test problems each (benchmarks/problems/*-test.json), {args.runs} run(s) per problem, "
         f"{args.time} s limit, stop at the first exact solution, then simplification; every found path verified "
         f"densely with ground truth (1/4 of the planning resolution) and repaired when invalid; a run that found "
         f"nothing, or whose checker called the start or goal in collision, falls back to planning the straight line "
         f"with ground truth (counted in its time and in 'after repair/fallback'). Models: DeepCollide "
-        f"L=12, beta=1, sigma=1 and Fastron FK {FASTRON}, trained on {args.train} uniform samples. "
-        f"Machine: {platform.machine()} {platform.processor()}. Medians over all runs of all scenes.",
+        f"{args.models[0] or 'L=12, beta=1, sigma=1'} and Fastron FK {args.models[1]} (beta 100, the authors' example; "
+        f"checker_cost.py uses beta 1), trained on {args.train} uniform samples"
+        f"{' (--quick: a smoke run, tiny sizes)' if args.quick else ''}. "
+        f"Machine: {platform.machine()} {platform.processor()}, {os.cpu_count()} cores. Medians over all runs of all "
+        f"scenes. The benchmark took {_time.perf_counter() - args.started:.0f} s.",
         "",
         "| checker / preset | runs | found % | invalid-path % (no repair) | success % no repair | success % after repair/fallback "
         "| median plan s | median total s | total vs GT (same preset) |",
@@ -141,7 +175,10 @@ def main(argv: list[str] | None = None) -> dict:
     text = "\n".join(lines)
     args.out.mkdir(parents=True, exist_ok=True)
     atomic_write_text(args.out / "summary.md", text)
-    atomic_write_text(args.out / "summary.json", json.dumps({"summary": summary, "safety_knob": knob}, indent=1))
+    atomic_write_text(args.out / "summary.json", json.dumps({"summary": summary, "safety_knob": knob, "settings": {
+        "scenes": args.scenes, "presets": presets, "time": args.time, "train": args.train, "problems": args.problems,
+        "quick": args.quick, "models": {"deepcollide": args.models[0] or "paper", "fastron": args.models[1]}},
+        "wall_s": _time.perf_counter() - args.started}, indent=1))
     print(text)
     return {"summary": summary, "safety_knob": knob}
 
@@ -174,8 +211,8 @@ def certified(args: argparse.Namespace) -> dict:
     rows: list[dict] = []
     for name in [s for s in args.scenes.split(",") if s]:
         scene = load_scene(name)
-        problems = load_problems(PROBLEMS / f"{name.split('/')[-1]}-test.json", scene)
-        dc, _ = cached_model(scene, "deepcollide", args.train, args.seed, {}, progress=True)
+        problems = _load(scene, name, args.problems)
+        dc, _ = cached_model(scene, "deepcollide", args.train, args.seed, args.models[0], progress=True)
         gt = GroundTruth(scene)
         entries = [CheckerEntry(f"{'groundtruth' if s in ('groundtruth', 'lazyprm') else 'deepcollide'}+{s}",
                                 gt if s in ("groundtruth", "lazyprm") else dc, None, s) for s in strategies]
@@ -202,9 +239,9 @@ def certified(args: argparse.Namespace) -> dict:
         }
     g = summary.get("groundtruth")
     lines = ["# Certified single queries: strategies vs ground-truth planning", "",
-             f"Scenes {args.scenes}, their 10 test problems each, {args.runs} run(s), RRTConnect, {args.time} s per query "
+             f"Scenes {args.scenes}, {args.problems or 10} test problems each, {args.runs} run(s), RRTConnect, {args.time} s per query "
              f"(learned strategies: half, then a ground-truth fallback); each query from an empty roadmap. DeepCollide "
-             f"paper setting on {args.train} uniform samples. Machine {platform.machine()} {platform.processor()}; "
+             f"{args.models[0] or 'paper setting'} on {args.train} uniform samples. Machine {platform.machine()} {platform.processor()}; "
              f"{_time.perf_counter() - t0:.0f} s.", "",
              "| strategy | runs | success % | learned % | median total s | vs GT | median GT checks | median length rad "
              "| endpoint refusals | break-even GT us/check |", "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]

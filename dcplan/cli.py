@@ -96,6 +96,58 @@ def _finite(text: str) -> float:
     return v
 
 
+def _probability(text: str) -> float:
+    """``--max-false-free``: a probability in the open interval (0, 1) (no NaN)."""
+    try:
+        v = float(text)
+    except ValueError:
+        v = math.nan
+    if not 0.0 < v < 1.0:
+        raise argparse.ArgumentTypeError(f"expected a probability in (0, 1), e.g. 0.05, got {text!r}")
+    return v
+
+
+def _probability_list(text: str) -> list[float]:
+    """Comma-separated probabilities in (0, 1), at least one."""
+    parts = [v for v in text.split(",") if v.strip()]
+    if not parts:
+        raise argparse.ArgumentTypeError(f"expected comma-separated probabilities in (0, 1), got {text!r}")
+    return [_probability(v) for v in parts]
+
+
+def _metres(text: str) -> float:
+    """A distance in metres >= 0, finite."""
+    try:
+        v = float(text)
+    except ValueError:
+        v = math.nan
+    if not (math.isfinite(v) and v >= 0):
+        raise argparse.ArgumentTypeError(f"expected a distance in metres >= 0, got {text!r}")
+    return v
+
+
+def _factor(text: str) -> float:
+    """A resolution factor: a finite number >= 1."""
+    try:
+        v = float(text)
+    except ValueError:
+        v = math.nan
+    if not (math.isfinite(v) and v >= 1):
+        raise argparse.ArgumentTypeError(f"expected a number >= 1, got {text!r}")
+    return v
+
+
+def _radians(text: str) -> float:
+    """A joint-space radius in radians > 0, finite."""
+    try:
+        v = float(text)
+    except ValueError:
+        v = math.nan
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"expected a radius in radians > 0, got {text!r}")
+    return v
+
+
 # --------------------------------------------------------------------------- scene
 
 
@@ -170,10 +222,23 @@ def cmd_data(args: argparse.Namespace) -> int:
 
     check_output(args.output, "-o")
     scene = scene_argument(args.scene)
-    ds = sample_uniform(scene, args.n, seed=args.seed, workers=args.workers, progress=True)
+    around = None
+    if args.around is not None:
+        around = _parse_configuration(args.around, "around", scene)
+        if around is None:
+            raise DcplanError("--around: expected comma-separated joint values in radians, not 'random'")
+        from .planning.plan import as_configuration
+
+        around = as_configuration(scene, around, "--around")
+    elif args.radius is not None:
+        raise DcplanError("--radius applies to --around Q")
+    ds = sample_uniform(scene, args.n, seed=args.seed, workers=args.workers, progress=True,
+                        clearance=args.clearance, around=around, radius=args.radius)
     ds.save(args.output)
-    print(f"wrote {args.output}: {len(ds)} configurations of {scene.name} ({scene.dof} DoF), "
-          f"occupancy {100 * ds.occupancy:.1f} % in collision")
+    margin = (f" within {ds.clearance:g} m (exact: {100 * ds.exact.mean():.1f} %, kept as collides_exact)"
+              if ds.clearance else "")
+    print(f"wrote {args.output}: {len(ds)} {ds.source} configurations of {scene.name} ({scene.dof} DoF), "
+          f"occupancy {100 * ds.occupancy:.1f} % in collision{margin}")
     return 0
 
 
@@ -236,6 +301,14 @@ def build_parser() -> argparse.ArgumentParser:
     data.add_argument("-n", type=_positive_int, required=True, help="number of configurations (1e4 style allowed)")
     data.add_argument("--seed", type=_seed, default=0, help="sampling seed")
     data.add_argument("--workers", type=_workers, default=None, help="labelling processes (default: all cores)")
+    data.add_argument("--clearance", type=_metres, default=0.0, metavar="METRES",
+                      help="label a configuration colliding when any checked pair is closer than METRES (a safety "
+                           "margin to train on; default 0: exact labels, which the file keeps as collides_exact)")
+    data.add_argument("--around", type=_configuration_arg, default=None, metavar="Q",
+                      help="sample in the joint-space ball of --radius around Q (comma-separated radians), e.g. an "
+                           "endpoint the model wrongly calls colliding, instead of uniformly")
+    data.add_argument("--radius", type=_radians, default=None, metavar="RAD",
+                      help="radius of the --around ball, radians (default 0.3)")
     data.add_argument("-o", "--output", type=Path, required=True, help="dataset file to write (.npz)")
     data.set_defaults(func=cmd_data)
 
@@ -418,14 +491,15 @@ def load_checker(spec: str, scene: object, threshold: float | None = None) -> tu
     from .demo import DEFAULT_CHECKERS
 
     if not path.exists() and spec.lower() in DEFAULT_CHECKERS:
-        from .demo import DEMO_TRAIN, default_model, default_model_path
+        from .demo import default_model, default_model_path, default_train_size
 
         kind = spec.lower()
-        cached = default_model_path(scene, kind, DEMO_TRAIN)  # type: ignore[arg-type]
+        n_train = default_train_size(kind)
+        cached = default_model_path(scene, kind, n_train)  # type: ignore[arg-type]
         if not cached.exists():
-            print(f"no cached {kind} model for {scene.name}: training one on {DEMO_TRAIN} uniform samples "  # type: ignore[attr-defined]
+            print(f"no cached {kind} model for {scene.name}: training one on {n_train} uniform samples "  # type: ignore[attr-defined]
                   f"(as dcplan demo does) -> {cached}", file=sys.stderr, flush=True)
-        model, _ = default_model(scene, kind, DEMO_TRAIN, progress=True)  # type: ignore[arg-type]
+        model, _ = default_model(scene, kind, n_train, progress=True)  # type: ignore[arg-type]
         if threshold is not None:
             model.threshold = float(threshold)
         return model, f"{kind} ({cached})"
@@ -438,6 +512,19 @@ def load_checker(spec: str, scene: object, threshold: float | None = None) -> tu
     if threshold is not None:
         model.threshold = float(threshold)
     return model, f"{model.kind} ({path})"
+
+
+def _set_max_false_free(checker: object, eps: float, threshold: float | None) -> float:
+    """``--max-false-free EPS``: set a learned checker's threshold from its calibration; returns it."""
+    from .groundtruth import GroundTruth
+
+    if threshold is not None:
+        raise DcplanError("--max-false-free and --threshold both set the threshold: give one")
+    if isinstance(checker, GroundTruth):
+        raise DcplanError("--max-false-free applies to a learned checker, not to groundtruth")
+    t = checker.threshold_for(eps)  # type: ignore[attr-defined]
+    checker.threshold = t  # type: ignore[attr-defined]
+    return t
 
 
 def _check_plan_outputs(args: argparse.Namespace, scene: object) -> None:
@@ -456,6 +543,28 @@ def _check_plan_outputs(args: argparse.Namespace, scene: object) -> None:
             raise DatasetError(f"--harvest: {exc} (the harvest appends to a dataset of this scene)") from None
 
 
+def _exact_tolerance(text: str) -> float:
+    """A grazing tolerance: a finite number of metres > 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a finite distance > 0 metres, got {text!r}") from None
+    if not math.isfinite(value) or value <= 0:
+        raise argparse.ArgumentTypeError(f"expected a finite distance > 0 metres, got {text!r}")
+    return value
+
+
+def _exact_summary(v: Any) -> str:
+    """One line for an exact verdict (:class:`dcplan.planning.exact.Certification`)."""
+    if v.verdict == "certified":
+        return "CERTIFIED collision-free along the whole path"
+    if v.verdict == "colliding":
+        return f"IN COLLISION in segment {v.first_colliding_segment}"
+    g = min(v.grazes, key=lambda s: s.distance)
+    return (f"NOT CERTIFIABLE: segment {g.segment} passes {g.distance * 1000:.3f} mm from {g.pair} "
+            f"(tolerance {v.tolerance * 1000:g} mm)")
+
+
 def cmd_plan(args: argparse.Namespace) -> int:
     from .files import atomic_write_text
     from .groundtruth import GroundTruth
@@ -471,6 +580,10 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
     scene = scene_argument(args.scene)
     preset = load_preset(args.preset)
+    if args.tolerance is not None and args.verify != "exact":
+        raise DcplanError("--tolerance applies to --verify exact")
+    if args.verify == "exact" and args.verify_resolution is not None:
+        raise DcplanError("--verify-resolution applies to --verify discrete (exact has no resolution)")
     if args.memory is not None and args.certify is None:
         raise DcplanError("--memory applies to --certify roadmap|lazyprm")
     _check_plan_outputs(args, scene)
@@ -479,9 +592,18 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
         validate_strategy(args.certify)  # (--time is checked by its argument type, _seconds)
     checker, label = load_checker(args.checker, scene, args.threshold)
+    if args.max_false_free is not None:
+        t = _set_max_false_free(checker, args.max_false_free, args.threshold)
+        cal = checker.calibration_  # type: ignore[attr-defined]
+        print(f"--max-false-free {args.max_false_free:g}: threshold {t:.3f} from the calibration "
+              f"(P(collides | says free) <= {args.max_false_free:g} on {len(cal)} held-out configurations: {cal.source})")
     if args.certify is not None:
+        if args.trust_endpoints is not None:
+            raise DcplanError("--trust-endpoints does not combine with --certify (ground truth checks the endpoints)")
         return _plan_certified(args, scene, preset, checker, label)
     exact = isinstance(checker, GroundTruth)
+    if args.trust_endpoints is not None and exact:
+        raise DcplanError("--trust-endpoints applies to a learned checker, not to groundtruth")
     gt = checker if exact else GroundTruth(scene)
     verify = args.verify or args.repair
     rng = np.random.default_rng(args.seed)
@@ -491,10 +613,23 @@ def cmd_plan(args: argparse.Namespace) -> int:
         if q is None:  # free under ground truth and under the checker
             q = random_free_configuration(scene, rng, gt, *(() if exact else (checker,)))
         ends.append(q)
-    result = plan(scene, checker, ends[0], ends[1], preset=preset, time=args.time, seed=args.seed,
-                  record=bool(args.harvest), ground_truth=gt if verify else None, name=label,
-                  stop_on_first=args.first,
-                  stages=DEFAULT_STAGES if args.motion_batches is None else args.motion_batches)
+    if args.trust_endpoints is not None:
+        from .planning.endpoints import TrustedEndpoints
+
+        checker = TrustedEndpoints(checker, ends, args.trust_endpoints)
+    planner: Any = plan
+    if args.recheck is not None:
+        if exact:
+            raise DcplanError("--recheck applies to a learned checker, not to groundtruth")
+        from functools import partial
+
+        from .planning.recheck import plan_rechecked
+
+        planner = partial(plan_rechecked, factor=args.recheck)
+    result = planner(scene, checker, ends[0], ends[1], preset=preset, time=args.time, seed=args.seed,
+                     record=bool(args.harvest), ground_truth=gt if verify else None, name=label,
+                     stop_on_first=args.first,
+                     stages=DEFAULT_STAGES if args.motion_batches is None else args.motion_batches)
     print(f"{preset.name} with {label} in {scene.name}: {result.status.lower()} in "
           f"{result.planning_seconds:.3f} s (+{result.simplify_seconds:.3f} s simplifying), "
           f"{len(result.waypoints)} waypoints, length {result.length:.3f} rad")
@@ -502,12 +637,18 @@ def cmd_plan(args: argparse.Namespace) -> int:
     print(f"  checker asked: {c.states} states, {c.motions} motions ({c.motion_states} interpolated "
           f"states, {c.invalid_motions} invalid) at {result.resolution:.4f} rad")
     verified: bool | None = None
+    grazes: list[Any] = []  # exact verification's uncertifiable places on the returned path
     if verify and result.exact:
         res = args.verify_resolution or result.resolution * DEFAULT_VERIFY_FACTOR
-        chk = verify_and_repair(scene, result.waypoints, gt, res, do_repair=args.repair, time=args.time, seed=args.seed)
+        method = args.verify or "discrete"
+        chk = verify_and_repair(scene, result.waypoints, gt, res, do_repair=args.repair, time=args.time, seed=args.seed,
+                                method=method, tolerance=args.tolerance)
         v = chk.verification
-        state = "collision-free" if v.valid else f"IN COLLISION from segment {v.first_colliding_segment}"
-        print(f"  ground truth at {res:.4f} rad ({v.states_checked} checks): {state}")
+        if method == "exact":
+            print(f"  ground truth, exact ({v.states_checked} checks, {v.seconds:.3f} s): {_exact_summary(v)}")
+        else:
+            state = "collision-free" if v.valid else f"IN COLLISION from segment {v.first_colliding_segment}"
+            print(f"  ground truth at {res:.4f} rad ({v.states_checked} checks): {state}")
         if chk.repair is not None:
             rep = chk.repair
             print(f"  repair: {rep.stretches_replanned} stretches replanned with ground truth in {rep.seconds:.2f} s "
@@ -515,6 +656,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
         result.waypoints = chk.waypoints
         result.verification = chk.as_dict(result.resolution)
         verified = chk.valid
+        if method == "exact" and not chk.valid:  # the returned path is the one verified (repair failed or off)
+            grazes = [(s.configuration, s.pair[0]) for s in v.grazes if s.pair is not None]
     data = result.to_json()
     data["checker"] = label
     atomic_write_text(args.output, json.dumps(data, indent=1) + "\n")  # the primary result first
@@ -527,7 +670,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
     if args.html and result.found:
         from .viz import write_html
 
-        write_html(scene, result.waypoints, args.html)
+        write_html(scene, result.waypoints, args.html, grazes=grazes)
         print(f"wrote {args.html}")
     if args.view and result.found:
         from .viz import serve
@@ -611,10 +754,12 @@ def _strategies_arg(text: str) -> list[str]:
 def _register_plan(sub: argparse._SubParsersAction) -> None:
     pl = sub.add_parser("plan", help="plan a motion in OMPL with ground truth or a learned checker")
     pl.add_argument("--scene", required=True, help="short name or YAML file")
-    pl.add_argument("--checker", required=True, metavar="groundtruth|deepcollide|deepcollide-fast|fastron|MODEL_FILE",
+    pl.add_argument("--checker", required=True,
+                    metavar="groundtruth|deepcollide|deepcollide-fast|deepcollide-plus|deepcollide-fast-plus|fastron|MODEL_FILE",
                     help="'groundtruth' (PyBullet), a model file from 'dcplan train', or deepcollide / "
-                         "deepcollide-fast / fastron: the cached model of 'dcplan demo --checker NAME' for this "
-                         "scene (trained on first use)")
+                         "deepcollide-fast / deepcollide-plus / deepcollide-fast-plus / fastron: the cached model of "
+                         "'dcplan demo --checker "
+                         "NAME' for this scene (trained on first use)")
     pl.add_argument("--preset", default="RRTConnect",
                     help="planner preset: a name in planners/ (RRTConnect, RRT, PRM, PRMstar, RRTstar, "
                          "BITstar, KPIECE1) or a YAML file in MoveIt's ompl_planning.yaml shape")
@@ -626,13 +771,27 @@ def _register_plan(sub: argparse._SubParsersAction) -> None:
     pl.add_argument("--seed", type=_seed, default=0, help="seed of OMPL's sampling and of random start/goal")
     pl.add_argument("--first", action="store_true",
                     help="stop at the first solution (optimising planners otherwise use all of --time)")
-    pl.add_argument("--threshold", type=_finite, default=None, help="decision threshold of a learned checker")
+    pl.add_argument("--threshold", type=_finite, default=None,
+                    help="decision threshold of a learned checker (for experts; see --max-false-free)")
+    pl.add_argument("--max-false-free", type=_probability, default=None, metavar="EPS",
+                    help="the safety knob: the threshold from the model's calibration at which a state the model "
+                         "calls free collides with probability <= EPS on held-out data (e.g. 0.05)")
+    pl.add_argument("--recheck", type=_factor, default=None, metavar="FACTOR",
+                    help="re-check a found path with the learned checker at the planning resolution / FACTOR (one "
+                         "batched call) and plan again, within --time, while it fails")
+    pl.add_argument("--trust-endpoints", type=_radians, default=None, metavar="RADIUS",
+                    help="states within RADIUS rad of the start or goal are taken as free although the learned "
+                         "checker calls them colliding (the user's word, at the user's risk)")
     pl.add_argument("--motion-batches", type=_stages_arg, default=None, metavar="doubling|one|K,K,...",
                     help="how a learned checker gets an edge's states, in OMPL's order, stopping at the first "
                          "batch with a collision: leading batch sizes then the rest (default 1,1,1,1,1,1,1,1), "
                          "'doubling' (1, 2, 4, ...), or 'one' call per edge; the answer is the same")
-    pl.add_argument("--verify", action="store_true",
-                    help="check the path densely with ground truth (start and goal must be free under it)")
+    pl.add_argument("--verify", nargs="?", const="discrete", default=None, choices=("discrete", "exact"),
+                    help="check the path with ground truth (start and goal must be free under it): discrete "
+                         "(the default: every state at --verify-resolution) or exact (the whole path: "
+                         "clearances and a motion bound; certified, colliding or not certifiable)")
+    pl.add_argument("--tolerance", type=_exact_tolerance, default=None, metavar="M",
+                    help="--verify exact: grazing tolerance, metres (default 0.0001)")
     pl.add_argument("--verify-resolution", type=_view_positive_float, default=None, metavar="RAD",
                     help="verification spacing, radians (default: a quarter of the planning resolution)")
     pl.add_argument("--repair", action="store_true",
@@ -699,23 +858,29 @@ def cmd_train(args: argparse.Namespace) -> int:
     from .files import check_output
 
     check_output(args.output, "-o")
-    settings = _parse_settings(args.set)
-    cls = model_class(args.model)
+    settings: dict[str, Any] = _parse_settings(args.set)
+    kind, name = args.model, args.model
+    if kind.startswith("deepcollide-"):  # a named setting; --set overrides its values
+        from .models.deepcollide import named_setting
+
+        kind, settings = "deepcollide", {**named_setting(name), **settings}
+    cls = model_class(kind)
     if args.seed is not None:
         settings["seed"] = str(args.seed)
     scene = _scene_for(args.data, args.scene)
     cls(scene, **settings)  # type: ignore[arg-type]  # checks the settings before the data are read
     ds = concatenate([Dataset.load(p, scene) for p in args.data])  # type: ignore[arg-type]
-    model = train_model(args.model, scene, ds, settings, progress=not args.quiet)  # type: ignore[arg-type]
+    model = train_model(kind, scene, ds, settings, progress=not args.quiet)  # type: ignore[arg-type]
+    model.training_summary_["setting_name"] = name
     model.save(args.output)
     summary = model.training_summary_
     extra = ""
-    if args.model == "deepcollide":
+    if kind == "deepcollide":
         extra = (f", best epoch {summary['best_epoch']}/{summary['epochs_run']}, "
                  f"validation accuracy {100 * summary['best_validation_accuracy']:.1f} %")
     else:
         extra = f", {summary['n_support']} support points, stopped: {summary['stop_reason']}"
-    print(f"wrote {args.output}: {args.model} on {scene.name} ({len(ds)} samples), "  # type: ignore[attr-defined]
+    print(f"wrote {args.output}: {name} on {scene.name} ({len(ds)} samples), "  # type: ignore[attr-defined]
           f"trained in {summary.get('train_seconds', float('nan')):.1f} s{extra}")
     return 0
 
@@ -759,13 +924,41 @@ def cmd_eval(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_calibrate(args: argparse.Namespace) -> int:
+    from .dataset import Dataset, concatenate
+    from .files import check_output
+    from .models import calibrate, load_model
+
+    out = args.output or args.model
+    check_output(out, "-o")
+    scene = _scene_for(args.data, args.scene)
+    model = load_model(args.model, scene)  # type: ignore[arg-type]
+    ds = concatenate([Dataset.load(p, scene) for p in args.data])  # type: ignore[arg-type]
+    cal = calibrate(model, ds, f"{len(ds)} samples of {', '.join(str(p) for p in args.data)}")
+    model.save(out)
+    points = []
+    for eps in (0.01, 0.02, 0.05, 0.1):
+        try:
+            points.append(f"EPS {eps:g} -> threshold {cal.threshold_for(eps):.3f}")
+        except DcplanError:
+            points.append(f"EPS {eps:g} -> none")
+    print(f"wrote {out}: {model.kind} calibrated on {len(ds)} configurations ({100 * cal.occupancy:.1f} % in "
+          f"collision); {'; '.join(points)}")
+    return 0
+
+
 def _register_models(sub: argparse._SubParsersAction) -> None:
     tr = sub.add_parser("train", help="fit a learned collision checker (deepcollide or fastron) on datasets")
     tr.add_argument("--data", type=Path, nargs="+", required=True, metavar="FILE",
                     help="dataset files (.npz) of one scene; several are concatenated")
     tr.add_argument("--scene", default=None, metavar="NAME_OR_FILE",
                     help="scene (default: the shipped scene with the dataset's fingerprint)")
-    tr.add_argument("--model", choices=["deepcollide", "fastron"], required=True, help="model kind")
+    tr.add_argument("--model", choices=["deepcollide", "deepcollide-fast", "deepcollide-plus", "deepcollide-fast-plus",
+                                        "fastron"],
+                    required=True,
+                    help="model kind, or a named DeepCollide setting (deepcollide-fast, deepcollide-plus, "
+                         "deepcollide-fast-plus; "
+                         "--set overrides its values)")
     tr.add_argument("--set", action="append", metavar="KEY=VALUE",
                     help="a hyperparameter, e.g. L=12, width=128, gamma=10 (repeatable)")
     tr.add_argument("--seed", type=_seed, default=None, help="training seed (same as --set seed=S)")
@@ -780,6 +973,17 @@ def _register_models(sub: argparse._SubParsersAction) -> None:
                     help="scene (default: the shipped scene named in the model file)")
     ev.add_argument("--json", action="store_true", help="print one JSON object")
     ev.set_defaults(func=cmd_eval)
+
+    ca = sub.add_parser("calibrate", help="fit a model's calibration (score -> P(collides), the --max-false-free "
+                                          "thresholds) on labelled configurations it was not trained on")
+    ca.add_argument("model", type=Path, metavar="MODEL", help="model file (.safetensors)")
+    ca.add_argument("--data", type=Path, nargs="+", required=True, metavar="FILE",
+                    help="held-out dataset files (.npz, dcplan data) of the model's scene; several are concatenated")
+    ca.add_argument("--scene", default=None, metavar="NAME_OR_FILE",
+                    help="scene (default: the shipped scene with the dataset's fingerprint)")
+    ca.add_argument("-o", "--output", type=Path, default=None,
+                    help="model file to write (default: MODEL itself, replaced atomically)")
+    ca.set_defaults(func=cmd_calibrate)
 
 
 EXTRA_COMMANDS.append(_register_models)
@@ -837,15 +1041,26 @@ def cmd_bench_plan(args: argparse.Namespace) -> int:
         if exact:
             entries.append(CheckerEntry("groundtruth", checker))
             continue
+        trust = args.trust_endpoints
+        tag = ("" if trust is None else f"+trust{trust:g}") + ("" if args.recheck is None else f"+recheck{args.recheck:g}")
+        if args.max_false_free:
+            if args.thresholds:
+                raise DcplanError("--max-false-free and --thresholds both set thresholds: give one")
+            for eps in args.max_false_free:
+                t = checker.threshold_for(eps)  # type: ignore[attr-defined]
+                entries.append(CheckerEntry(f"{name}@ff{eps:g}{tag}", checker, t, trust_endpoints=trust,
+                                            max_false_free=eps, recheck=args.recheck))
+            continue
         for t in args.thresholds or [None]:
-            entries.append(CheckerEntry(name if t is None else f"{name}@{t:g}", checker, t))
+            entries.append(CheckerEntry((name if t is None else f"{name}@{t:g}") + tag, checker, t,
+                                        trust_endpoints=trust, recheck=args.recheck))
     if not entries:
         raise DcplanError(f"--certify {','.join(strategies)}: no strategy fits --checkers {args.checkers} "
                           "(groundtruth and lazyprm take 'groundtruth'; roadmap and repair take a model)")
     presets = [p.strip() for p in args.presets.split(",") if p.strip()]
     rows = run_plan_benchmark(scene, problems, entries, presets, runs=args.runs, time=args.time, out_dir=args.output,
                               seed=args.seed, repair=not args.no_repair, repair_time=args.repair_time,
-                              persistent=args.persistent)
+                              persistent=args.persistent, verify=args.verify)
     print((Path(args.output) / "summary.md").read_text())
     print(f"{len(rows)} runs; wrote {args.output}/ (runs.csv, paths.jsonl, summary.md/json, ompl/*.log, *.png)")
     return 0
@@ -870,8 +1085,19 @@ def _register_bench(sub: argparse._SubParsersAction) -> None:
     bp.add_argument("--time", type=_seconds, default=10.0, help="planning time limit per run, seconds")
     bp.add_argument("--repair-time", type=_seconds, default=5.0, help="seconds per replanned stretch in repair")
     bp.add_argument("--no-repair", action="store_true", help="verify only; do not repair invalid paths")
+    bp.add_argument("--verify", choices=("discrete", "exact"), default="discrete",
+                    help="how ground truth checks each path: discrete (every state at a quarter of the planning "
+                         "resolution; the default) or exact (the whole path certified; repair targets it)")
     bp.add_argument("--thresholds", type=_float_list, default=None,
                     help="decision thresholds to sweep for learned checkers (the safety knob), e.g. -0.5,0,0.5")
+    bp.add_argument("--max-false-free", type=_probability_list, default=None, metavar="EPS,EPS,...",
+                    help="the safety knob: one entry per EPS, each learned checker at the threshold its calibration "
+                         "gives for P(collides | says free) <= EPS")
+    bp.add_argument("--recheck", type=_factor, default=None, metavar="FACTOR",
+                    help="learned checkers re-check each found path at the planning resolution / FACTOR, replanning "
+                         "while it fails")
+    bp.add_argument("--trust-endpoints", type=_radians, default=None, metavar="RADIUS",
+                    help="learned checkers take states within RADIUS rad of each problem's start or goal as free")
     bp.add_argument("--certify", type=_strategies_arg, default=None, metavar="S,S,...",
                     help="certified queries with these strategies instead of plan + verify + repair: "
                          "groundtruth and lazyprm run for the groundtruth checker, roadmap and repair for models")
@@ -908,10 +1134,15 @@ def cmd_demo(args: argparse.Namespace) -> int:
 def _register_demo(sub: argparse._SubParsersAction) -> None:
     dm = sub.add_parser("demo", help="the main job end to end on a shipped scene: label, train, plan, verify, replay")
     dm.add_argument("--scene", default="demo", help="short name or YAML file (default: demo)")
-    dm.add_argument("--checker", choices=["deepcollide", "deepcollide-fast", "fastron"], default="deepcollide",
+    dm.add_argument("--checker", choices=["deepcollide", "deepcollide-fast", "deepcollide-plus", "deepcollide-fast-plus",
+                                          "fastron"],
+                    default="deepcollide",
                     help="learned checker: the paper's DeepCollide (default), the fast setting (L 8, width 64), "
+                         "the recommended setting or the fast one on its data (more samples, see the README), "
                          "or Fastron FK")
-    dm.add_argument("-n", type=_training_count, default=20000, help="uniform training samples (default 20000)")
+    dm.add_argument("-n", type=_training_count, default=None,
+                    help="uniform training samples (default 20000; deepcollide-plus, deepcollide-fast-plus: the "
+                         "300000 they are meant for)")
     dm.add_argument("--seed", type=_seed, default=0, help="seed of data, training, query and planning")
     dm.add_argument("--time", type=_seconds, default=5.0, help="planning time limit, seconds")
     dm.add_argument("--no-html", action="store_true", help="skip the HTML replay")

@@ -20,7 +20,12 @@ def test_generate_show_data(tmp_path, capsys):
     assert scene.dof == 14 and len(scene.obstacles) == 6 and scene.provenance["arrangement"] == "close"
     assert main(["scene", "show", str(out), "--occupancy", "300", "--workers", "1", "--json"]) == 0
     info = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
-    assert info["fingerprint"] == scene.fingerprint and 0.0 <= info["occupancy"] <= 1.0
+    assert info["fingerprint"] == scene.fingerprint and info["occupancy_samples"] == 300
+    # the share of those 300 uniform samples (seed 0) that ground truth calls colliding, exactly
+    from dcplan.dataset import uniform_samples
+    from dcplan.groundtruth import GroundTruth
+
+    assert info["occupancy"] == GroundTruth(scene).check(uniform_samples(scene, 300, 0)).mean()
     data = tmp_path / "d.npz"
     assert main(["data", "--scene", str(out), "-n", "200", "--seed", "1", "--workers", "2", "-o", str(data)]) == 0
     printed = capsys.readouterr().out

@@ -71,10 +71,12 @@ def test_max_updates_and_max_support_points(toy):
 
 def test_beta_biases_towards_collision(toy):
     x, y, xt, yt = toy
-    lo = FastronKernelModel(gamma=10.0, beta=1.0, max_updates=20000).fit(x, y)
-    hi = FastronKernelModel(gamma=10.0, beta=100.0, max_updates=20000).fit(x, y)
-    assert confusion(hi.score(xt) > 0, yt).tpr >= confusion(lo.score(xt) > 0, yt).tpr
-    assert confusion(hi.score(xt) > 0, yt).tnr <= confusion(lo.score(xt) > 0, yt).tnr
+    # 300 points leave the boundary uncertain, so the bias shows (on 2000 both TPRs are 0.993: a
+    # model that ignored beta would pass a >= test there). Measured: TPR 0.951 -> 0.995, TNR 0.976 -> 0.960.
+    lo = FastronKernelModel(gamma=10.0, beta=1.0, max_updates=20000).fit(x[:300], y[:300])
+    hi = FastronKernelModel(gamma=10.0, beta=100.0, max_updates=20000).fit(x[:300], y[:300])
+    c_lo, c_hi = confusion(lo.score(xt) > 0, yt), confusion(hi.score(xt) > 0, yt)
+    assert c_hi.tpr >= c_lo.tpr + 0.02 and c_hi.tnr < c_lo.tnr, (c_lo, c_hi)
 
 
 def test_active_learning_labels_allowance_points_within_bounds(toy):
@@ -91,7 +93,8 @@ def test_active_learning_labels_allowance_points_within_bounds(toy):
     assert n == 400 and len(seen) == 1 and seen[0].shape == (400, 2)
     assert np.all(seen[0] >= LO) and np.all(seen[0] <= HI)
     assert m.history_[-1]["n_points"] == 400 + m.history_[0]["n_support"]
-    assert confusion(m.score(xt) > 0, yt).accuracy >= before - 0.005
+    # the 400 labels near the boundary help (measured: 97.1 % -> 98.9 %), not merely do no harm
+    assert confusion(m.score(xt) > 0, yt).accuracy >= before + 0.01, before
 
 
 def test_single_state_equals_batched(toy):

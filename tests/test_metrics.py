@@ -38,7 +38,14 @@ def test_majority_accuracy():
     assert majority_accuracy(np.array([False, False, True])) == pytest.approx(2 / 3)
 
 
-def test_time_per_call_calls_the_function():
-    calls = []
-    t = time_per_call(lambda: calls.append(1), repeats=3, warmup=2)
-    assert len(calls) == 5 and t >= 0.0
+def test_time_per_call_calls_the_function(monkeypatch):
+    """Warm-up calls are not measured and the best of the repeats is returned (on a scripted clock, so
+    nothing is timed here)."""
+    clock = [0.0]
+    durations = iter([100.0, 100.0, 5.0, 3.0, 4.0])  # 2 warm-up calls, then 3 measured ones
+
+    def fn():
+        clock[0] += next(durations)
+
+    monkeypatch.setattr("dcplan.metrics.time.perf_counter", lambda: clock[0])
+    assert time_per_call(fn, repeats=3, warmup=2) == 3.0

@@ -194,14 +194,15 @@ def test_cli_train_and_eval(data, tmp_path, capsys):
     test.save(te)
     out = tmp_path / "m.safetensors"
     rc = main(["train", "--data", str(tr), str(tmp_path / "train2.npz"), "--model", "deepcollide",
-               "--set", "width=32", "--set", "L=4", "--set", "epochs=3", "--seed", "2", "--quiet", "-o", str(out)])
+               "--set", "width=32", "--set", "L=4", "--set", "epochs=15", "--seed", "2", "--quiet", "-o", str(out)])
     assert rc == 0 and out.exists()
     assert "deepcollide on demo (3000 samples)" in capsys.readouterr().out
     assert main(["eval", "--model", str(out), "--data", str(te), "--json"]) == 0
     res = json.loads(capsys.readouterr().out)
     for key in ("accuracy", "tpr", "tnr", "per_config_us", "per_config_us_no_fk"):
         assert isinstance(res[key], float)
-    assert res["n"] == 1000 and 0.5 < res["accuracy"] <= 1.0
+    # a clear margin over the held-out majority class (demo: ~70 % free), not over a coin
+    assert res["n"] == 1000 and majority_accuracy(test.collides) + 0.03 <= res["accuracy"] <= 1.0, res
     rc = main(["train", "--data", str(tr), "--model", "fastron", "--set", "gama=3", "-o", str(tmp_path / "f")])
     err = capsys.readouterr().err
     assert rc == 2 and "unknown hyperparameter gama; valid: gamma" in err

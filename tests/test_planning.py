@@ -264,9 +264,11 @@ def test_cli_plan_writes_path_file(tmp_path, capsys, demo_scene):
     assert len(Dataset.load(harvest_file, demo_scene)) > 0
     q = ",".join(["0.1"] * 14)
     again = tmp_path / "q.json"
-    assert main(["plan", "--scene", "demo", "--checker", "groundtruth", "--start", q, "--goal", "random",
-                 "--time", "2", "-o", str(again)]) in (0, 1)
-    assert json.loads(again.read_text())["start"] == [0.1] * 14
+    code = main(["plan", "--scene", "demo", "--checker", "groundtruth", "--start", q, "--goal", "random",
+                 "--time", "2", "-o", str(again)])
+    written = json.loads(again.read_text())
+    assert written["start"] == [0.1] * 14
+    assert code == (0 if written["exact"] else 1)  # the exit status says whether a path reached the goal
 
 
 @pytest.mark.parametrize(
@@ -276,7 +278,7 @@ def test_cli_plan_writes_path_file(tmp_path, capsys, demo_scene):
         (["--start", "random", "--goal", "a,b"], "dcplan: error: --goal: expected 'random' or comma-separated"),
         (["--start", "random", "--goal", "random", "--preset", "Nope"], "dcplan: error: unknown preset 'Nope'"),
         (["--start", "random", "--goal", "random", "--checker", "missing.safetensors"],
-         "dcplan: error: --checker: 'missing.safetensors' is neither 'groundtruth', 'deepcollide', 'deepcollide-fast', 'fastron' nor an existing model file"),
+         "dcplan: error: --checker: 'missing.safetensors' is neither 'groundtruth', 'deepcollide', 'deepcollide-fast', 'deepcollide-plus', 'deepcollide-fast-plus', 'fastron' nor an existing model file"),
     ],
 )
 def test_cli_plan_errors(tmp_path, extra, message):

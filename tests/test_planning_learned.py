@@ -1,6 +1,11 @@
 """Planning with a learned checker (a small DeepCollide on the demo scene): the batched validator
 calls the model once per edge, ``--repair`` returns a ground-truth-valid path, and a harvested file
-trains a model."""
+trains a model.
+
+Repair makes any path valid, so validity says nothing about the learned checker: every repaired-path
+test also plans the same query with a negative control (the same model with a threshold no score
+reaches: "free" everywhere) and asserts that the learned raw path collides in a clearly smaller share
+of its states and costs repair clearly fewer ground-truth checks."""
 
 from __future__ import annotations
 
@@ -13,6 +18,7 @@ from dcplan.cli import main
 from dcplan.dataset import Dataset, concatenate
 from dcplan.models import DeepCollide, load_model
 from dcplan.planning import JointSpace, harvest, install, plan, random_query, repair, verify_path
+from independent_recheck import recheck
 
 SMALL = {"L": 4, "width": 32, "epochs": 15, "patience": 0, "threads": 1, "seed": 0}
 
@@ -43,6 +49,34 @@ def model_file(demo_scene, tmp_path_factory):
 @pytest.fixture(scope="module")
 def model(demo_scene, model_file):
     return load_model(model_file, demo_scene)
+
+
+#: A threshold no score reaches: the trained model then says "free" everywhere (the negative control).
+USELESS_THRESHOLD = 1e6
+
+
+@pytest.fixture(scope="module")
+def useless(demo_scene, model_file):
+    """The negative control: the same trained model with a threshold that makes it call every state free."""
+    m = load_model(model_file, demo_scene)
+    m.threshold = USELESS_THRESHOLD
+    return m
+
+
+def raw_collision_share(waypoints, gt, resolution: float) -> float:
+    """Share of a path's dense verification states (spacing ``resolution`` rad) that collide under ground truth."""
+    from dcplan.planning.verify import densify
+
+    return float(np.mean(gt.check(densify(waypoints, resolution)[0])))
+
+
+def assert_beats_control(share: float, control_share: float, gt_checks: int, control_checks: int) -> None:
+    """What the learned checker contributes before ground-truth repair: its raw path collides in under 3/4 of
+    the share of states the useless checker's does, and repair spends under 3/4 of the ground-truth checks.
+    (Measured on the demo scene: shares 0-0.16 against the control's 0.29-0.70, checks 0.04-0.55 of its.)"""
+    assert control_share > 0.1, f"the control's raw path should collide; share {control_share:.3f}"
+    assert share < 0.75 * control_share, f"raw colliding share {share:.3f} vs the control's {control_share:.3f}"
+    assert gt_checks < 0.75 * control_checks, f"repair ground-truth checks {gt_checks} vs the control's {control_checks}"
 
 
 def test_one_model_call_per_edge(demo_scene, model):
@@ -105,16 +139,30 @@ def test_batched_validator_agrees_with_discrete_for_a_model(demo_scene, model):
     assert 0 < sum(answers) < 40
 
 
-def test_learned_plan_repaired_is_ground_truth_valid(demo_scene, gt, model):
-    start, goal = random_query(demo_scene, np.random.default_rng(3), gt, model)
-    r = plan(demo_scene, model, start, goal, time=10.0, seed=0, ground_truth=gt)
-    assert r.exact and r.checker == "deepcollide"
+def _plan_and_repair(scene, checker, gt, start, goal, **kw):
+    """(raw colliding share, repaired waypoints, repair report, plan result) of one learned query."""
+    r = plan(scene, checker, start, goal, ground_truth=gt, **kw)
+    assert r.exact
     res = r.resolution / 4
-    w, report = repair(demo_scene, r.waypoints, gt, res, time=5.0, seed=0)
+    share = raw_collision_share(r.waypoints, gt, res)
+    w, report = repair(scene, r.waypoints, gt, res, time=5.0, seed=kw.get("seed", 0))
     assert report.valid and verify_path(w, gt, res).valid
+    fine = recheck(w, gt, res)  # independent, 4x finer: what it finds is narrower than res
+    assert fine.consistent, fine
     np.testing.assert_array_equal(w[0], start)
     np.testing.assert_array_equal(w[-1], goal)
-    assert np.all(w >= demo_scene.lower) and np.all(w <= demo_scene.upper)
+    assert np.all(w >= scene.lower) and np.all(w <= scene.upper)
+    return share, w, report, r
+
+
+def test_learned_plan_repaired_is_ground_truth_valid(demo_scene, gt, model, useless):
+    start, goal = random_query(demo_scene, np.random.default_rng(3), gt, model)
+    share, _, report, r = _plan_and_repair(demo_scene, model, gt, start, goal, time=10.0, seed=0)
+    assert r.checker == "deepcollide"
+    # negative control: the same query planned with a checker that calls everything free; repair
+    # makes its path valid too, so validity alone says nothing about the learned checker
+    c_share, _, c_report, _ = _plan_and_repair(demo_scene, useless, gt, start, goal, time=10.0, seed=0)
+    assert_beats_control(share, c_share, report.ground_truth_checks, c_report.ground_truth_checks)
 
 
 def test_cli_learned_repair_and_harvest_trains(demo_scene, gt, model_file, tmp_path, capsys):
@@ -129,18 +177,40 @@ def test_cli_learned_repair_and_harvest_trains(demo_scene, gt, model_file, tmp_p
     v = data["verification"]
     assert v["valid"] and v["ground_truth_checks"] >= v["initial"]["states_checked"]
     w = np.array(data["waypoints"])
-    assert verify_path(w, gt, v["resolution_rad"]).valid
+    assert verify_path(w, gt, v["resolution_rad"]).valid and recheck(w, gt, v["resolution_rad"]).consistent
     np.testing.assert_array_equal(w[0], data["start"])
     np.testing.assert_array_equal(w[-1], data["goal"])
+    # negative control: the same query with --threshold set so high that the model calls everything free
+    ctl = tmp_path / "control.json"
+    ends = [",".join(map(repr, data[k])) for k in ("start", "goal")]
+    assert main(["plan", "--scene", "demo", "--checker", str(model_file), "--threshold", str(USELESS_THRESHOLD),
+                 f"--start={ends[0]}", f"--goal={ends[1]}", "--seed", "5", "--time", "10", "--repair",
+                 "-o", str(ctl)]) == 0
+    c = json.loads(ctl.read_text())
+    assert c["checker"] == data["checker"] and c["start"] == data["start"] and c["goal"] == data["goal"]
+    cv = c["verification"]
+    share, c_share = (len(x["initial"]["colliding_segments"]) / x["initial"]["segments"] for x in (v, cv))
+    assert_beats_control(share, c_share, v["ground_truth_checks"], cv["ground_truth_checks"])
     ds = Dataset.load(harvested, demo_scene)
     assert ds.source == "harvest" and len(ds) > 50
     np.testing.assert_array_equal(ds.collides, gt.check(ds.q))  # labelled by ground truth
     # a harvested file (mixed with uniform samples or alone) trains a model
     from dcplan.dataset import sample_uniform
 
-    mixed = concatenate([sample_uniform(demo_scene, 300, seed=2, workers=1), ds])
+    from dcplan.metrics import confusion
+    from dcplan.models import FastronFK
+
+    uniform_only = sample_uniform(demo_scene, 300, seed=2, workers=1)
+    mixed = concatenate([uniform_only, ds])
     m = DeepCollide(demo_scene, **{**SMALL, "epochs": 3}).fit(mixed)
-    assert m.fitted and m.collides(ds.q[:10]).shape == (10,)
+    assert m.fitted and m.training_summary_["n_fit"] + m.training_summary_["n_validation"] == len(mixed)
+    # what the harvest teaches: the collisions the planner met. Fastron FK (deterministic, fitted until
+    # every training margin is positive) learns them from the mixture; the control, the same fit on the
+    # uniform samples alone, calls them free (measured: TPR 1.0 against 0.01). (A 3-epoch DeepCollide's
+    # best validation epoch is sometimes the all-free one on this 4 %-colliding mixture, so it is not used.)
+    f, control = FastronFK(demo_scene, beta=1.0).fit(mixed), FastronFK(demo_scene, beta=1.0).fit(uniform_only)
+    tpr, control_tpr = (confusion(x.collides(ds.q), ds.collides).tpr for x in (f, control))
+    assert ds.collides.sum() >= 10 and tpr >= control_tpr + 0.5, (tpr, control_tpr)
     assert DeepCollide(demo_scene, **{**SMALL, "epochs": 2}).fit(ds).fitted
     uniform = tmp_path / "u.npz"
     sample_uniform(demo_scene, 300, seed=2, workers=1).save(uniform)
@@ -173,17 +243,14 @@ PRESETS = ["RRTConnect", "RRT", "PRM", "PRMstar", "RRTstar", "BITstar", "KPIECE1
 @pytest.mark.slow
 @pytest.mark.parametrize("kind", ["deepcollide", "fastron"])
 @pytest.mark.parametrize("preset", PRESETS)
-def test_each_learned_checker_and_preset_repaired(demo_scene, gt, model, fastron, kind, preset):
+def test_each_learned_checker_and_preset_repaired(demo_scene, gt, model, fastron, useless, kind, preset):
     checker = model if kind == "deepcollide" else fastron
     start, goal = random_query(demo_scene, np.random.default_rng(1), gt, checker)
-    r = plan(demo_scene, checker, start, goal, preset=preset, time=10.0, seed=1, stop_on_first=True, ground_truth=gt)
-    assert r.exact and r.checker == kind
-    res = r.resolution / 4
-    w, report = repair(demo_scene, r.waypoints, gt, res, time=5.0, seed=1)
-    assert report.valid and verify_path(w, gt, res).valid
-    np.testing.assert_array_equal(w[0], start)
-    np.testing.assert_array_equal(w[-1], goal)
-    assert np.all(w >= demo_scene.lower) and np.all(w <= demo_scene.upper)
+    kw = {"preset": preset, "time": 10.0, "seed": 1, "stop_on_first": True}
+    share, _, report, r = _plan_and_repair(demo_scene, checker, gt, start, goal, **kw)
+    assert r.checker == kind
+    c_share, _, c_report, _ = _plan_and_repair(demo_scene, useless, gt, start, goal, **kw)  # negative control
+    assert_beats_control(share, c_share, report.ground_truth_checks, c_report.ground_truth_checks)
 
 
 def test_cli_motion_batches_option(model_file, tmp_path, capsys):

@@ -54,7 +54,8 @@ def _stable(rows: list[dict]) -> dict[str, dict]:
 
 def test_shipped_specs_expand():
     root = Path(__file__).resolve().parent.parent / "benchmarks" / "sweeps"
-    expected = {"dof": 6 * 4, "density": 12 * 2, "sample_size": 4 + 3, "pareto": 8}
+    # dof and density quick: DeepCollide, Fastron FK (3 and 1 settings) and deepcollide-plus per scene
+    expected = {"dof": 6 * 5, "density": 12 * 3, "sample_size": 4 + 3, "pareto": 8}
     for name, n in expected.items():
         spec = load_spec(root / f"{name}.yaml", "quick")
         assert len(spec.tasks()) == n, name
@@ -93,6 +94,13 @@ def test_local_and_ray_give_the_same_rows(tiny_spec, tmp_path):
     report = make_report(tmp_path / "local")
     text = report.read_text()
     assert "| deepcollide | 300 |" in text and "| fastron | 600 |" in text
+    assert all(0 <= r["validation_accuracy"] <= 1 and 0 <= r["heldout_accuracy"] <= 1 for r in local)
+    assert "highest accuracy on the first half of each test set (validation)" in text
+    from dcplan.cli import main
+
+    (tmp_path / "local" / "REPORT.md").unlink()
+    assert main(["report", str(tmp_path / "local")]) == 0  # the command line writes the same report
+    assert (tmp_path / "local" / "REPORT.md").read_text() == text
     assert (tmp_path / "local" / "train_size.png").stat().st_size > 1000
 
 
@@ -118,3 +126,25 @@ def test_killed_sweep_resumes_without_redoing(tiny_spec, tmp_path):
     final = read_rows(out)
     assert len(final) == 6 and len({row["task"] for row in final}) == 6
     assert final[: len(first)] == first  # finished rows kept as they were, not redone
+
+
+@pytest.mark.slow
+def test_sweep_on_a_running_ray_cluster_by_address(tiny_spec, tmp_path):
+    """``dcplan sweep --executor ray --address HOST:PORT`` connects to an existing cluster (started here for
+    the test, stopped after it) and runs every task there. (That it does not start an instance of its own
+    is not observable here without Ray's dashboard; an address nothing listens on makes Ray wait for
+    minutes rather than fail, so that is not tested either.)"""
+    ray = pytest.importorskip("ray")
+    ray.init(num_cpus=2, include_dashboard=False, logging_level="ERROR")
+    try:
+        address = ray.get_runtime_context().gcs_address
+        out = tmp_path / "by-address"
+        r = subprocess.run([sys.executable, "-m", "dcplan", "sweep", str(tiny_spec), "--profile", "quick", "--executor",
+                            "ray", "--address", address, "-o", str(out)], capture_output=True, text=True, timeout=900,
+                           env={**os.environ})
+        assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+        rows = read_rows(out)
+        assert len(rows) == len(load_spec(tiny_spec, "quick").tasks()) and {x["executor"] for x in rows} == {"ray"}
+        assert {x["task"] for x in rows} == {t.id for t in load_spec(tiny_spec, "quick").tasks()}
+    finally:
+        ray.shutdown()

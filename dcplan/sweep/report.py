@@ -53,8 +53,23 @@ def _majority(rows: list[dict[str, Any]]) -> float:
     return float(np.mean([max(r["test_occupancy"], 1 - r["test_occupancy"]) for r in rows]))
 
 
+def _selects_on_validation(rows: list[dict[str, Any]]) -> bool:
+    """Rows carry a validation split (:data:`dcplan.sweep.task.VALIDATION_HALF`); older rows do not."""
+    return all("validation_accuracy" in r and "heldout_accuracy" in r for r in rows)
+
+
 def _best(rows: list[dict[str, Any]]) -> dict[str, Any]:
-    return max(rows, key=lambda r: r["accuracy"])
+    """The best setting among ``rows``: highest accuracy on the validation half of the test set
+    (rows written before the split existed: on the whole test set, which the report then says)."""
+    key = "validation_accuracy" if _selects_on_validation(rows) else "accuracy"
+    return max(rows, key=lambda r: r[key])
+
+
+def _best_value(rows: list[dict[str, Any]], key: str = "accuracy") -> float:
+    """``key`` of the best setting, scored on the held-out half (never the half that selected it)."""
+    row = _best(rows)
+    held = f"heldout_{key}"
+    return float(row[held]) if _selects_on_validation(rows) and held in row else float(row[key])
 
 
 def _plots(rows: list[dict[str, Any]], axis: str, out: Path, title: str) -> list[str]:
@@ -88,7 +103,7 @@ def _plots(rows: list[dict[str, Any]], axis: str, out: Path, title: str) -> list
         for (model, series), by_x in sorted(groups.items()):
             xs = sorted(by_x)
             med = np.array([_stats([r[key] for r in by_x[x]]) for x in xs])
-            best = [(_best(by_x[x])[key]) for x in xs]
+            best = [_best_value(by_x[x], key) for x in xs]
             scale = 100.0 if key in ("accuracy", "tpr", "tnr") else 1.0
             name = f"{model}{' ' + series if series else ''}"
             line = ax.plot(xs, scale * med[:, 0], marker="o", label=f"{name} median")[0]
@@ -116,7 +131,7 @@ def _pct(v: float) -> str:
 
 def _table(rows: list[dict[str, Any]], axis: str) -> list[str]:
     lines = [
-        f"| model | {AXIS_LABEL[axis]} | series | runs | majority-class % | best acc % | median acc % [IQR] | median TPR % "
+        f"| model | {AXIS_LABEL[axis]} | series | runs | majority-class % | best acc % (held-out half) | median acc % [IQR] | median TPR % "
         "| median TNR % | median train s | median infer us (incl. FK) | median infer us (no FK) |",
         "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
@@ -125,7 +140,7 @@ def _table(rows: list[dict[str, Any]], axis: str) -> list[str]:
             rs = by_x[x]
             m, lo, hi = _stats([r["accuracy"] for r in rs])
             lines.append(
-                f"| {model} | {x} | {series or '-'} | {len(rs)} | {_pct(_majority(rs))} | {_pct(_best(rs)['accuracy'])} "
+                f"| {model} | {x} | {series or '-'} | {len(rs)} | {_pct(_majority(rs))} | {_pct(_best_value(rs))} "
                 f"| {_pct(m)} [{_pct(lo)}-{_pct(hi)}] "
                 f"| {_pct(_stats([r['tpr'] for r in rs])[0])} | {_pct(_stats([r['tnr'] for r in rs])[0])} "
                 f"| {_stats([r['train_s'] for r in rs])[0]:.1f} | {_stats([r['infer_us'] for r in rs])[0]:.1f} "
@@ -157,15 +172,24 @@ def _findings(rows: list[dict[str, Any]], axis: str) -> list[str]:
                     out.append(f"  - target: 1e5 model within 1.2x of the 1e3 model: {ratio:.2f}x, {'met' if ratio <= 1.2 else 'NOT met'}.")
     if axis == "dof" and dc and fa:
         for d in sorted({r["dof"] for r in rows}):
-            a = max((r["accuracy"] for r in dc if r["dof"] == d), default=math.nan)
-            best_fa = max((r for r in fa if r["dof"] == d), key=lambda r: r["accuracy"], default=None)
-            b = best_fa["accuracy"] if best_fa else math.nan
+            dc_d, fa_d = [r for r in dc if r["dof"] == d], [r for r in fa if r["dof"] == d]
+            a = _best_value(dc_d) if dc_d else math.nan
+            best_fa = _best(fa_d) if fa_d else None
+            b = _best_value(fa_d) if fa_d else math.nan
             verdict = "met" if a >= b else "NOT met (worse than Fastron FK)"
             maj = _majority([r for r in rows if r["dof"] == d])
             trivial = " (Fastron FK's best answers 'collision' almost always: TNR {:.1f} %)".format(100 * best_fa["tnr"]) \
                 if best_fa and best_fa["tnr"] < 0.05 else ""
             out.append(f"- {d} DoF: DeepCollide best {_pct(a)} % vs Fastron FK best {_pct(b)} %, majority class "
                        f"{_pct(maj)} %: {verdict}{trivial}.")
+    plus = [r for r in rows if r["model"] == "deepcollide-plus"]
+    if axis == "dof" and plus:
+        for d in sorted({r["dof"] for r in plus}):
+            a = _best_value([r for r in plus if r["dof"] == d])
+            maj = _majority([r for r in plus if r["dof"] == d])
+            verdict = "met" if a - maj >= 0.03 else "NOT met"
+            out.append(f"- {d} DoF: deepcollide-plus {_pct(a)} % vs majority class {_pct(maj)} % "
+                       f"({100 * (a - maj):+.1f} points; target >= +3): {verdict}.")
     if axis == "pareto" and dc:
         rec = [r for r in dc if r["setting"].get("L") == 12 and float(r["setting"].get("beta", 1)) == 1 and float(r["setting"].get("sigma", 1)) == 1]
         if rec:
@@ -221,8 +245,12 @@ def make_report(out_dir: str | Path) -> Path:
         f"{spec['threads']} torch thread(s) per task; executors: {sorted({r.get('executor', '?') for r in rows})}; "
         f"hosts: {machine}. Inference times are per configuration on the whole test batch; 'incl. FK' counts our "
         "batched forward kinematics, 'no FK' starts from precomputed features (as the paper measures). "
-        "Median and interquartile range are over settings, seeds and scenes at each point; 'best' is the setting with "
-        "the highest accuracy.",
+        "Median and interquartile range are over settings, seeds and scenes at each point; "
+        + ("'best' is the setting with the highest accuracy on the first half of each test set (validation), "
+           "shown with its accuracy on the second half (held out), so that no best figure is selected on the data "
+           "it is scored on." if _selects_on_validation(rows) else
+           "'best' is the setting with the highest test accuracy (these rows predate the validation split, so the "
+           "best figures are selected on the test set and read optimistic; rerun the sweep to split)."),
         "",
         "## Paper",
         "",
