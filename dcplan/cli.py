@@ -698,7 +698,8 @@ def _plan_certified(args: argparse.Namespace, scene: object, preset: object, che
     if strategy in ("roadmap", "repair") and model is None:
         raise DcplanError(f"--certify {strategy}: --checker must be a learned model, not groundtruth")
     gt = checker if exact else GroundTruth(scene)  # type: ignore[arg-type]
-    cert = Certifier(scene, gt, model, strategy=strategy, preset=preset, seed=args.seed)  # type: ignore[arg-type]
+    cert = Certifier(scene, gt, model, strategy=strategy, preset=preset, seed=args.seed,  # type: ignore[arg-type]
+                     verify=args.verify or "discrete", tolerance=args.tolerance)
     if args.memory is not None and args.memory.exists():
         memory = cert.load_memory(args.memory)
         print(f"memory {args.memory}: {memory.n_vertices} vertices, {memory.n_edges} edges "
@@ -712,8 +713,8 @@ def _plan_certified(args: argparse.Namespace, scene: object, preset: object, che
         ends.append(q)
     r = cert.query(ends[0], ends[1], time=args.time, seed=args.seed)
     checks = ", ".join(f"{k} {v}" for k, v in r.ground_truth_checks.items() if v)
-    state = (f"certified collision-free by ground truth at {r.resolution:.4f} rad" if r.found
-             else "NO certified path")
+    where = "along the whole path (exact)" if cert.verify == "exact" else f"at {r.resolution:.4f} rad"
+    state = f"certified collision-free by ground truth {where}" if r.found else "NO certified path"
     print(f"certify {strategy} with {label} in {scene.name}: {state} in {r.seconds:.3f} s "  # type: ignore[attr-defined]
           f"({r.source}); {len(r.waypoints)} waypoints, length {r.length:.3f} rad")
     print(f"  ground-truth checks: {r.total_ground_truth_checks} ({checks or 'none'}), "

@@ -137,7 +137,7 @@ def run_plan_benchmark(
                     run_seed = seed + 1000 * k + run
                     if entry.strategy is not None:
                         if certifier is None or not persistent:
-                            certifier = _certifier(scene, entry, gt, preset, factor, run_seed)
+                            certifier = _certifier(scene, entry, gt, preset, factor, run_seed, verify)
                         row = _certified_run(certifier, entry, preset, problems.starts[k], problems.goals[k],
                                              time, run_seed)
                     else:
@@ -177,11 +177,13 @@ def _empty_row(entry: CheckerEntry, preset: Any, seed: int) -> dict[str, Any]:
     }
 
 
-def _certifier(scene: Scene, entry: CheckerEntry, gt: GroundTruth, preset: Any, factor: float, seed: int) -> Any:
+def _certifier(scene: Scene, entry: CheckerEntry, gt: GroundTruth, preset: Any, factor: float, seed: int,
+               verify: str = "discrete") -> Any:
     from .planning.certify import Certifier
 
     model = None if isinstance(entry.checker, GroundTruth) else entry.checker
-    return Certifier(scene, gt, model, strategy=entry.strategy or "", preset=preset, verify_factor=factor, seed=seed)
+    return Certifier(scene, gt, model, strategy=entry.strategy or "", preset=preset, verify_factor=factor, seed=seed,
+                     verify=verify)
 
 
 def _certified_run(certifier: Any, entry: CheckerEntry, preset: Any, start: Any, goal: Any, time: float,

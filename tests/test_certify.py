@@ -317,3 +317,39 @@ def _rc(argv):
         return main(argv)
     except SystemExit as exc:
         return int(exc.code)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("strategy", ["roadmap", "groundtruth"])
+def test_exact_verification_certifies_between_the_states(demo_scene, gt, model, queries, strategy):
+    """``verify="exact"``: every returned path is certified collision-free along its whole length by
+    an independent exact certifier and stays free under a check 16x finer than the certified resolution."""
+    from dcplan.planning.exact import certify_path
+
+    cert = Certifier(demo_scene, gt, model if strategy == "roadmap" else None, strategy=strategy, seed=1,
+                     verify="exact")
+    fresh = GroundTruth(demo_scene)
+    try:
+        for k, (s, g) in enumerate(queries[:2]):
+            r = cert.query(s, g, time=4.0, seed=k)
+            assert r.found, r.as_dict()
+            assert certify_path(r.waypoints, fresh).verdict == "certified"
+            assert verify_path(r.waypoints, fresh, r.resolution / 16).valid
+            assert r.detail["verification"][0]["initial"]["method"] == "exact", r.detail["verification"]
+            assert "uncounted_ground_truth_checks" not in r.detail
+    finally:
+        fresh.close()
+
+
+def test_unknown_verification_method_is_refused(demo_scene, gt):
+    with pytest.raises(PlanningError, match="verify"):
+        Certifier(demo_scene, gt, None, strategy="groundtruth", verify="dense")
+
+
+def test_cli_plan_certify_verify_exact(tmp_path, capsys):
+    out = tmp_path / "p.json"
+    code = main(["plan", "--scene", "demo", "--checker", "groundtruth", "--certify", "groundtruth", "--verify", "exact",
+                 "--start", "random", "--goal", "random", "--time", "5", "-o", str(out)])
+    assert code == 0 and "along the whole path (exact)" in capsys.readouterr().out
+    data = json.loads(out.read_text())
+    assert data["certified"]["detail"]["verification"][0]["initial"]["verdict"] == "certified"

@@ -33,7 +33,7 @@ from ..scene import Scene
 from .presets import DEFAULT_PRESET, load_preset
 from .roadmap import TRUST_RADIUS, CorrectedChecker, LazyRoadmap
 from .space import JointSpace, check_seconds, path_length
-from .verify import DEFAULT_VERIFY_FACTOR, verify_and_repair
+from .verify import DEFAULT_VERIFY_FACTOR, check_method, verify_and_repair
 
 STRATEGIES = ("roadmap", "lazyprm", "repair", "groundtruth")
 DEFAULT_STRATEGY = "roadmap"
@@ -117,6 +117,10 @@ class Certifier:
         memory: a :class:`LazyRoadmap` to continue (``roadmap`` / ``lazyprm``); a new one otherwise.
         fallback: plan with ground truth when the learned pipeline finds nothing in its share.
         roadmap_options: keyword arguments of a new :class:`LazyRoadmap`.
+        verify: ``discrete`` (every returned path passes ground truth at ``resolution``) or
+            ``exact`` (also certified between its states, :func:`~dcplan.planning.exact.certify_path`;
+            a path the roadmap proved discretely is certified exactly and repaired where it is not).
+        tolerance: ``verify="exact"``: the grazing tolerance, metres (default: the certifier's).
     """
 
     def __init__(
@@ -131,8 +135,12 @@ class Certifier:
         fallback: bool = True,
         roadmap_options: dict[str, Any] | None = None,
         seed: int = 0,
+        verify: str = "discrete",
+        tolerance: float | None = None,
     ) -> None:
         self.strategy = validate_strategy(strategy)
+        self.verify = check_method(verify, "verify")
+        self.tolerance = tolerance
         if strategy in ("roadmap", "repair") and model is None:
             raise PlanningError(f"certify: strategy {strategy!r} needs a learned checker (got none)")
         if not 0 < verify_factor <= 1:
@@ -221,7 +229,9 @@ class Certifier:
         out.rounds = rep.rounds
         out.detail["roadmap"] = rep.as_dict()
         out.detail["memory"] = self.memory.stats()
-        if rep.found:
+        if rep.found and self.verify == "exact":  # proven at the resolution; now between the states too
+            self._verify_repair(rep.waypoints, time, 0, out, "learned")
+        elif rep.found:
             out.found, out.waypoints, out.source = True, rep.waypoints, "learned"
 
     def _plan_query(self, s: NDArray[np.float64], g: NDArray[np.float64], time: float, seed: int, out: Certified) -> None:
@@ -248,7 +258,7 @@ class Certifier:
         """Verify (and repair) ``w``; checks and seconds go to "verification" and "repair", or all to ``phase``."""
         n, t = self.gt.n_checked, _time.perf_counter()
         chk = verify_and_repair(self.scene, w, self.gt, self.resolution, do_repair=True,
-                                time=max(0.5, time / 4), seed=seed)
+                                time=max(0.5, time / 4), seed=seed, method=self.verify, tolerance=self.tolerance)
         verified, v_seconds = chk.verification.states_checked, chk.verification.seconds
         split = {"verification": (verified, v_seconds),
                  "repair": (self.gt.n_checked - n - verified, _time.perf_counter() - t - v_seconds)}
