@@ -129,7 +129,7 @@ def run_demo(
     log("[3/5] a hard query: start and goal free under ground truth, straight line colliding ...")
     start, goal = random_query(scene, rng, gt)
     memory_file = cache_dir() / "memory" / f"{scene.fingerprint}-{kind}-{model.identity()}.safetensors"
-    cert = Certifier(scene, gt, model, strategy=DEFAULT_STRATEGY, seed=seed)
+    cert = Certifier(scene, gt, model, strategy=DEFAULT_STRATEGY, seed=seed, verify="exact")  # whole path, not only states
     memory = cert.load_memory(memory_file) if memory_file.exists() else None
     log(f"[4/5] certified planning ({DEFAULT_STRATEGY}: lazy roadmap with {kind} as the prior, ground truth checks "
         f"only the candidate edges the model calls free; memory {memory_file}"
@@ -145,12 +145,12 @@ def run_demo(
         v = verify_path(result.waypoints, gt, result.resolution)
         log(f"[5/5] independent ground-truth re-check at {v.resolution:.4f} rad ({v.states_checked} checks, "
             f"{v.seconds:.2f} s): {'collision-free' if v.valid else 'IN COLLISION'}")
-        verified = v.valid
         from .planning.exact import certify_path
 
         ex = certify_path(result.waypoints, gt)
         exact_verdict = ex.verdict
-        log(f"      exact certification between the states too ({ex.states_checked} checks, {ex.seconds:.2f} s): "
+        verified = v.valid and ex.verdict == "certified"
+        log(f"      independent exact certification between the states too ({ex.states_checked} checks, {ex.seconds:.2f} s): "
             f"{ex.verdict}" + (f", closest {ex.min_clearance * 1000:.1f} mm" if ex.valid else ""))
     out.mkdir(parents=True, exist_ok=True)
     path_file = out / OUTPUT_FILES[0]

@@ -21,6 +21,7 @@ def test_demo_end_to_end_and_model_cache(demo_scene, tmp_path, monkeypatch, caps
     r = run_demo(demo_scene, out=tmp_path / "out", n_train=2500, n_test=500, time_limit=5.0, log=lambda *a: None)
     s = r.summary
     assert s["model_trained_now"] and s["found"] and s["verified"]
+    assert s["exact_verdict"] == "certified"  # the certified loop verifies exactly: between the states too
     # beats the majority class of the held-out samples by a clear margin (measured: 85.4 % against 68.8 %)
     assert s["accuracy"] >= max(s["test_occupancy"], 1 - s["test_occupancy"]) + 0.05, s
     assert 0 <= s["setup_s"] < s["total_s"] and s["planning_s"] < s["total_s"]  # one-time set-up reported apart
