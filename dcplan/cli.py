@@ -72,39 +72,33 @@ def _training_count(text: str) -> int:
     return _integer(text, 10, MAX_COUNT, f"an integer in [10, {_COUNT}]")
 
 
+def _number(text: str, ok: Callable[[float], bool], expected: str) -> float:
+    """``text`` as a float when ``ok`` accepts it; ArgumentTypeError "expected EXPECTED, got TEXT"
+    otherwise (a non-number is NaN, which no bound accepts)."""
+    try:
+        v = float(text)
+    except ValueError:
+        v = math.nan
+    if not ok(v):
+        raise argparse.ArgumentTypeError(f"expected {expected}, got {text!r}")
+    return v
+
+
 def _seconds(text: str) -> float:
     """A time limit: a positive number of seconds up to MAX_SECONDS (no NaN, no inf)."""
     from .planning.space import MAX_SECONDS
 
-    try:
-        v = float(text)
-    except ValueError:
-        v = math.nan
-    if not 0 < v <= MAX_SECONDS:
-        raise argparse.ArgumentTypeError(f"expected a positive number of seconds up to {MAX_SECONDS:.0f}, got {text!r}")
-    return v
+    return _number(text, lambda v: 0 < v <= MAX_SECONDS, f"a positive number of seconds up to {MAX_SECONDS:.0f}")
 
 
 def _finite(text: str) -> float:
     """A finite number (a decision threshold: NaN would make a learned checker call everything free)."""
-    try:
-        v = float(text)
-    except ValueError:
-        v = math.nan
-    if not math.isfinite(v):
-        raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
-    return v
+    return _number(text, math.isfinite, "a finite number")
 
 
 def _probability(text: str) -> float:
     """``--max-false-free``: a probability in the open interval (0, 1) (no NaN)."""
-    try:
-        v = float(text)
-    except ValueError:
-        v = math.nan
-    if not 0.0 < v < 1.0:
-        raise argparse.ArgumentTypeError(f"expected a probability in (0, 1), e.g. 0.05, got {text!r}")
-    return v
+    return _number(text, lambda v: 0.0 < v < 1.0, "a probability in (0, 1), e.g. 0.05")
 
 
 def _probability_list(text: str) -> list[float]:
@@ -117,35 +111,17 @@ def _probability_list(text: str) -> list[float]:
 
 def _metres(text: str) -> float:
     """A distance in metres >= 0, finite."""
-    try:
-        v = float(text)
-    except ValueError:
-        v = math.nan
-    if not (math.isfinite(v) and v >= 0):
-        raise argparse.ArgumentTypeError(f"expected a distance in metres >= 0, got {text!r}")
-    return v
+    return _number(text, lambda v: math.isfinite(v) and v >= 0, "a distance in metres >= 0")
 
 
 def _factor(text: str) -> float:
     """A resolution factor: a finite number >= 1."""
-    try:
-        v = float(text)
-    except ValueError:
-        v = math.nan
-    if not (math.isfinite(v) and v >= 1):
-        raise argparse.ArgumentTypeError(f"expected a number >= 1, got {text!r}")
-    return v
+    return _number(text, lambda v: math.isfinite(v) and v >= 1, "a number >= 1")
 
 
 def _radians(text: str) -> float:
     """A joint-space radius in radians > 0, finite."""
-    try:
-        v = float(text)
-    except ValueError:
-        v = math.nan
-    if not (math.isfinite(v) and v > 0):
-        raise argparse.ArgumentTypeError(f"expected a radius in radians > 0, got {text!r}")
-    return v
+    return _number(text, lambda v: math.isfinite(v) and v > 0, "a radius in radians > 0")
 
 
 # --------------------------------------------------------------------------- scene
@@ -545,13 +521,7 @@ def _check_plan_outputs(args: argparse.Namespace, scene: object) -> None:
 
 def _exact_tolerance(text: str) -> float:
     """A grazing tolerance: a finite number of metres > 0."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a finite distance > 0 metres, got {text!r}") from None
-    if not math.isfinite(value) or value <= 0:
-        raise argparse.ArgumentTypeError(f"expected a finite distance > 0 metres, got {text!r}")
-    return value
+    return _number(text, lambda v: math.isfinite(v) and v > 0, "a finite distance > 0 metres")
 
 
 def _exact_summary(v: Any) -> str:
