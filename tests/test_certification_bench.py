@@ -2,23 +2,14 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
-from pathlib import Path
 
-BENCH = Path(__file__).resolve().parents[1] / "benchmarks" / "certification.py"
-
-
-def _bench():
-    spec = importlib.util.spec_from_file_location("certification", BENCH)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+from benchmark_module import load_benchmark
 
 
 def test_quick_run_outputs_are_consistent(tmp_path):
     out = tmp_path / "out"
-    result = _bench().main(["--quick", "--out", str(out)])
+    result = load_benchmark("certification").main(["--quick", "--out", str(out)])
     data = json.loads((out / "certification.json").read_text())
     md = (out / "certification.md").read_text()
     assert data["summary"] == json.loads(json.dumps(result["summary"]))

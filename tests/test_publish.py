@@ -3,25 +3,18 @@ command and wall time, its Markdown, and its figures copied beside the page with
 
 from __future__ import annotations
 
-import importlib.util
 import os
 import subprocess
 import sys
 from pathlib import Path
 
+from benchmark_module import load_benchmark
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _publish():
-    spec = importlib.util.spec_from_file_location("publish", ROOT / "benchmarks" / "publish.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules["publish"] = module  # its dataclasses look their module up
-    spec.loader.exec_module(module)
-    return module
-
-
 def test_every_benchmark_and_sweep_is_a_part(tmp_path):
-    pub = _publish()
+    pub = load_benchmark("publish")
     names = {p.name for p in pub.discover("quick", tmp_path)}
     benchmarks = {p.stem for p in (ROOT / "benchmarks").glob("*.py")} - {"publish"}
     sweeps = {f"sweep-{p.stem}" for p in (ROOT / "benchmarks" / "sweeps").glob("*.yaml")}
@@ -32,7 +25,7 @@ def test_every_benchmark_and_sweep_is_a_part(tmp_path):
 
 
 def test_section_copies_figures_and_rewrites_links(tmp_path):
-    pub = _publish()
+    pub = load_benchmark("publish")
     out, docs = tmp_path / "out", tmp_path / "docs"
     (out / "sub").mkdir(parents=True)
     (out / "REPORT.md").write_text("# A sweep\n\n## Table\n\n![dof.png](dof.png)\n")

@@ -4,9 +4,7 @@ timings); the recheck replans rather than return a path the model itself rejects
 from __future__ import annotations
 
 import csv
-import importlib.util
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -14,21 +12,14 @@ import pytest
 from dcplan.planning.recheck import plan_rechecked, recheck_path
 from dcplan.planning.verify import densify
 
-BENCH = Path(__file__).resolve().parents[1] / "benchmarks" / "safety_curve.py"
-
-
-def _bench():
-    spec = importlib.util.spec_from_file_location("safety_curve", BENCH)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+from benchmark_module import load_benchmark
 
 
 @pytest.mark.slow
 def test_quick_run_outputs_are_consistent(tmp_path, monkeypatch):
     monkeypatch.setenv("DCPLAN_CACHE", str(tmp_path / "cache"))
     out = tmp_path / "out"
-    summary = _bench().main(["--quick", "--out", str(out)])
+    summary = load_benchmark("safety_curve").main(["--quick", "--out", str(out)])
     for name in ("runs.csv", "curve.csv", "summary.json", "summary.md", "found_valid.png", "calibration.png"):
         assert (out / name).stat().st_size > 0, name
     assert json.loads((out / "summary.json").read_text())["meta"]["quick"] is True
