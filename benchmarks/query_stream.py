@@ -1,7 +1,11 @@
 """A stream of certified queries per scene: one persistent learned roadmap vs ground-truth planning.
 
-For each scene, ``--queries`` start/goal pairs (free under ground truth, straight line colliding,
-drawn with ``--seed``) are answered in order by three certified strategies
+For each scene, ``--queries`` start/goal pairs are answered in order (``--stream solvable``, the
+default: the pairs shipped in ``benchmarks/problems/<scene>-stream.json``, made with ``dcplan
+problems -k 50 --seed 300 --time 20``: free endpoints, colliding straight line, each solved by
+ground-truth RRTConnect within 20 s; ``--stream random``: fresh pairs drawn with ``--seed``, of
+which some have no solution: on pareto-2 half of them, which then cost every method its whole
+budget) by three certified strategies
 (``dcplan.planning.certify``), each returning only paths ground truth accepts at a quarter of the
 planning resolution:
 
@@ -17,7 +21,8 @@ an independent ground-truth object at the verification resolution (and, for info
 of it). Writes ``summary.md``, ``summary.json``, ``queries.csv`` and ``stream.png`` to ``--out``.
 
     python benchmarks/query_stream.py [--scenes paper/pareto-0,paper/pareto-1,paper/pareto-2]
-        [--queries 50] [--time 10] [--lazyprm-time 5] [--train 30000] [--seed 0] [--quick]
+        [--queries 50] [--time 10] [--lazyprm-time 5] [--model deepcollide] [--train N]
+        [--stream solvable|random] [--seed 0] [--quick]
         [--out results/query_stream]
 
 Targets (issue 11): total certified time of the roadmap over the stream <= 1/3 of ground truth's;
@@ -39,13 +44,22 @@ from pathlib import Path
 import numpy as np
 
 from dcplan.cache import cached_model
+from dcplan.models.deepcollide import NAMED_SETTINGS
 from dcplan.files import atomic_write_text
 from dcplan.groundtruth import GroundTruth
 from dcplan.planning import random_query, set_ompl_log_level, verify_path
 from dcplan.planning.certify import Certifier
+from dcplan.problems import load_problems
 from dcplan.scene import load_scene
 
+PROBLEMS = Path(__file__).resolve().parent / "problems"
+
 METHODS = ("groundtruth", "roadmap", "lazyprm")
+STREAMS = {
+    "solvable": "the shipped stream benchmarks/problems/<scene>-stream.json: free endpoints, colliding straight "
+                "line, every pair solved by ground-truth RRTConnect within 20 s when the file was made",
+    "random": "fresh random pairs: free endpoints, colliding straight line; some have no solution",
+}
 #: The ablation (``--ablate-corrections``): the learned roadmap with ground truth's corrections
 #: (radius 0.25 rad; the default roadmap has none, see ``dcplan.planning.roadmap.HIT_RADIUS``).
 CORRECTED = "roadmap-corrected"
@@ -60,9 +74,8 @@ def run_scene(name: str, args: argparse.Namespace, model_settings: dict) -> tupl
     model, trained = cached_model(scene, "deepcollide", args.train, args.seed, model_settings, progress=False)
     prep = {"model_seconds": time.perf_counter() - t0, "trained_now": trained,
             "train_seconds": model.training_summary_.get("train_seconds"), "train_samples": args.train,
-            "settings": model_settings or "paper (defaults)"}
-    rng = np.random.default_rng(args.seed + 11)
-    queries = [random_query(scene, rng, gt) for _ in range(args.queries)]
+            "settings": model_settings or "paper (defaults)", "model_file": str(model_path_of(scene, args, model_settings))}
+    queries = stream_queries(scene, gt, args)
     fresh = GroundTruth(scene)  # the independent re-check
     rows: list[dict] = []
     for method in methods(args):
@@ -94,6 +107,32 @@ def run_scene(name: str, args: argparse.Namespace, model_settings: dict) -> tupl
     gt.close()
     fresh.close()
     return rows, prep
+
+
+def stream_file(scene_name: str) -> Path:
+    """The shipped stream of a scene: ``benchmarks/problems/<scene>-stream.json``."""
+    return PROBLEMS / f"{scene_name.split('/')[-1]}-stream.json"
+
+
+def stream_queries(scene, gt: GroundTruth, args: argparse.Namespace) -> list:
+    """The first ``--queries`` start/goal pairs of the stream (see ``--stream``)."""
+    if args.stream == "solvable":
+        path = stream_file(scene.name)
+        if not path.exists():
+            raise SystemExit(f"--stream solvable: {path} does not exist (make it with dcplan problems, "
+                             f"or use --stream random)")
+        problems = load_problems(path, scene)
+        if len(problems) < args.queries:
+            raise SystemExit(f"--queries {args.queries}: {path} holds only {len(problems)} pairs")
+        return list(zip(problems.starts[: args.queries], problems.goals[: args.queries]))
+    rng = np.random.default_rng(args.seed + 11)
+    return [random_query(scene, rng, gt) for _ in range(args.queries)]
+
+
+def model_path_of(scene, args: argparse.Namespace, settings: dict) -> Path:
+    from dcplan.cache import model_path
+
+    return model_path(scene, "deepcollide", args.train, args.seed, settings)
 
 
 def methods(args: argparse.Namespace) -> tuple[str, ...]:
@@ -158,18 +197,28 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--queries", type=int, default=50)
     ap.add_argument("--time", type=float, default=10.0, help="seconds per certified query (learned share, then fallback)")
     ap.add_argument("--lazyprm-time", type=float, default=5.0, help="seconds per query for the prior-free roadmap")
-    ap.add_argument("--train", type=int, default=30000, help="uniform training samples of the model")
+    ap.add_argument("--train", type=int, default=None, help="uniform training samples of the model "
+                    "(default: the setting's, 30000 for the paper's)")
+    ap.add_argument("--model", default="deepcollide", choices=sorted(NAMED_SETTINGS),
+                    help="the learned prior's DeepCollide setting (default the paper's)")
+    ap.add_argument("--stream", choices=("solvable", "random"), default="solvable",
+                    help="solvable: the shipped benchmarks/problems/<scene>-stream.json pairs (free endpoints, "
+                    "colliding straight line, each solved by ground-truth RRTConnect within 20 s when made); "
+                    "random: fresh pairs with --seed (free endpoints, colliding line; some have no solution)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--ablate-corrections", action="store_true",
                     help=f"also run {CORRECTED}: the learned roadmap with ground truth's corrections")
     ap.add_argument("--quick", action="store_true", help=f"a smoke run: {QUICK}, a small model {QUICK_MODEL}")
     ap.add_argument("--out", type=Path, default=Path("results/query_stream"))
     args = ap.parse_args(argv)
-    settings: dict = {}
+    settings, default_train = NAMED_SETTINGS[args.model]
+    settings = dict(settings)
+    args.train = args.train or default_train
     if args.quick:
         for k, v in QUICK.items():
             setattr(args, k, v)
         settings = dict(QUICK_MODEL)
+        args.stream = "random"  # the demo scene ships no stream
     if args.queries < 1 or not args.time > 0 or not args.lazyprm_time > 0:
         ap.error("--queries, --time and --lazyprm-time must be positive")
     set_ompl_log_level("error")
@@ -199,7 +248,7 @@ def main(argv: list[str] | None = None) -> dict:
     measured_c = g["gt_seconds"] / max(g["gt_checks_per_query"] * g["queries"], 1)
     break_even = (a_r - a_g) / (n_g - n_r) if n_g > n_r else math.inf
     meta = {"scenes": scenes, "queries": args.queries, "time_s": args.time, "lazyprm_time_s": args.lazyprm_time,
-            "train": args.train, "seed": args.seed, "quick": args.quick,
+            "train": args.train, "seed": args.seed, "quick": args.quick, "stream": args.stream, "model": args.model,
             "methods": list(methods(args)), "model_settings": settings or "paper",
             "machine": f"{platform.machine()} {platform.processor()}, {platform.python_version()}",
             "elapsed_s": elapsed, "measured_gt_us_per_check": 1e6 * measured_c,
@@ -224,9 +273,9 @@ def _markdown(res: dict) -> str:
     f = lambda v, d=2: "-" if v is None or (isinstance(v, float) and not math.isfinite(v)) else f"{v:.{d}f}"  # noqa: E731
     lines = [
         "# Certified query stream: persistent learned roadmap vs ground-truth planning", "",
-        f"Scenes {', '.join(m['scenes'])}; {m['queries']} queries each (free endpoints, colliding straight line), "
+        f"Scenes {', '.join(m['scenes'])}; {m['queries']} queries each ({STREAMS[m['stream']]}), "
         f"answered in order; {m['time_s']} s per query ({m['lazyprm_time_s']} s for lazyprm), half of it for the "
-        f"learned pipeline before a ground-truth fallback. Model: DeepCollide {m['model_settings']}, "
+        f"learned pipeline before a ground-truth fallback. Model: {m['model']} {m['model_settings']}, "
         f"{m['train']} uniform samples (cost below, not in the totals). Machine {m['machine']}; "
         f"this run took {m['elapsed_s']:.0f} s. Every path certified at 1/4 of the planning resolution. "
         "*Solvable s*: time over the queries some method certified (a query nobody solves costs every method its "

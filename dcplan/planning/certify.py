@@ -31,7 +31,7 @@ from numpy.typing import NDArray
 from ..errors import PlanningError
 from ..scene import Scene
 from .presets import DEFAULT_PRESET, load_preset
-from .roadmap import TRUST_RADIUS, CorrectedChecker, LazyRoadmap
+from .roadmap import FREE, TRUST_RADIUS, CorrectedChecker, LazyRoadmap
 from .space import JointSpace, check_seconds, path_length
 from .verify import DEFAULT_VERIFY_FACTOR, check_method, verify_and_repair
 
@@ -277,8 +277,10 @@ class Certifier:
 
         n, t = self.gt.n_checked, _time.perf_counter()
         r = plan(self.scene, self.gt, s, g, preset=self.preset, time=time, seed=seed + 7, stop_on_first=True,
-                 name="groundtruth")
+                 name="groundtruth", planner_data=self.memory is not None)
         self._count(out, "fallback", n, t)
+        if self.memory is not None and r.graph is not None:  # ground truth's exploration stays for later queries
+            self.memory.add_tree(*r.graph, (self.memory.vertex(s), self.memory.vertex(g)), vertex_state=FREE)
         if not r.exact:
             return
         self._verify_repair(r.waypoints, time, seed, out, "ground-truth fallback", phase="fallback")

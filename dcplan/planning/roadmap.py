@@ -384,7 +384,7 @@ class LazyRoadmap:
             if gt_one(q):
                 raise CollidingEndpointError(f"{what} configuration is in collision according to ground truth")
         self.queries += 1
-        s, g = (self._endpoint_vertex(q) for q in ends)
+        s, g = (self.vertex(q) for q in ends)
         use_prior = self.prior is not None
         spent_at = None  # the round at which growth was spent
         while rep.rounds < max_rounds and _time.perf_counter() - t0 < time:
@@ -418,8 +418,8 @@ class LazyRoadmap:
     def _growth_spent(self, rep: QueryReport) -> bool:
         return rep.grown >= self.max_growths or rep.grown - rep.grown_found >= self.max_failed_growths
 
-    def _endpoint_vertex(self, q: NDArray[np.float64]) -> int:
-        """The vertex at ``q`` (an earlier query's endpoint), or a new one joined to its neighbours."""
+    def vertex(self, q: NDArray[np.float64]) -> int:
+        """The vertex at ``q`` (dof,), free by ground truth (an endpoint), or a new one joined to its neighbours."""
         if self.n_vertices:
             d2 = ((self.q - q) ** 2).sum(axis=1)
             i = int(np.argmin(d2))
@@ -527,12 +527,7 @@ class LazyRoadmap:
         rep.model_states += r.counts.states + r.counts.motion_states
         assert r.graph is not None
         states, edges, tree_ends = r.graph
-        index = np.full(len(states), -1, dtype=np.int64)
         s_idx, g_idx = ids
-        if tree_ends[0] >= 0:
-            index[tree_ends[0]] = s_idx
-        if tree_ends[1] >= 0:
-            index[tree_ends[1]] = g_idx
         rep.grown_found += int(r.exact)
         if r.exact and len(r.waypoints) > 2:  # found: the path joins the roadmap as a chain
             inner = self.add_vertices(r.waypoints[1:-1])
@@ -540,11 +535,27 @@ class LazyRoadmap:
             self.add_edges(list(zip(chain[:-1], chain[1:])), prior=FREE)
             self.connect(inner)
             return
-        if self.tree_neighbors <= 0:
-            return
         # not found: the trees (model-free states and edges around the endpoints) join the roadmap
+        self.add_tree(states, edges, tree_ends, ids)
+
+    def add_tree(self, states: NDArray[np.float64], edges: NDArray[np.int64], tree_ends: NDArray[np.int64],
+                 ids: tuple[int, int], vertex_state: int = UNKNOWN) -> None:
+        """Add a planner's graph (states (n, dof), edges (m, 2), its [start, goal] state indices).
+
+        The graph's start and goal become the query's vertices ``ids``; its other states join as
+        vertices (``vertex_state``: FREE when ground truth planned them), its edges with a free
+        prior (the planner's checker found them free at the planning resolution; ground truth
+        still certifies them before a path uses them), and each new vertex is linked to its
+        ``tree_neighbors`` nearest vertices.
+        """
+        if self.tree_neighbors <= 0 or len(states) == 0:
+            return
+        index = np.full(len(states), -1, dtype=np.int64)
+        for end, v in zip(tree_ends, ids):
+            if end >= 0:
+                index[end] = v
         rest = np.flatnonzero(index < 0)
-        index[rest] = self.add_vertices(states[rest])
+        index[rest] = self.add_vertices(states[rest], vertex_state)
         self.add_edges([(int(index[a]), int(index[b])) for a, b in edges], prior=FREE)
         self.connect(index[rest], k=self.tree_neighbors)
 
