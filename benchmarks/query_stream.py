@@ -109,6 +109,19 @@ def run_scene(name: str, args: argparse.Namespace, model_settings: dict) -> tupl
     return rows, prep
 
 
+def ratio_cost(a_r: float, n_r: float, a_g: float, n_g: float, ratio: float) -> float:
+    """The cost c (s) of one ground-truth check above which a_r + c n_r <= ratio (a_g + c n_g).
+
+    a_*: seconds per query outside ground truth; n_*: ground-truth checks per query (r: the
+    roadmap, g: ground-truth planning). 0 when already so at c = 0; inf when never.
+    """
+    lead = ratio * n_g - n_r
+    gap = a_r - ratio * a_g
+    if gap <= 0:
+        return 0.0 if lead >= 0 else math.inf
+    return gap / lead if lead > 0 else math.inf
+
+
 def stream_file(scene_name: str) -> Path:
     """The shipped stream of a scene: ``benchmarks/problems/<scene>-stream.json``."""
     return PROBLEMS / f"{scene_name.split('/')[-1]}-stream.json"
@@ -145,7 +158,8 @@ def aggregate(rows: list[dict]) -> dict:
     for m in dict.fromkeys(r["method"] for r in rows):
         rs = [r for r in rows if r["method"] == m]
         found = [r for r in rs if r["found"]]
-        last = rs[-10:]
+        # the last 10 queries of each scene's stream (every scene's memory is its own)
+        last = [r for scene in dict.fromkeys(x["scene"] for x in rs) for r in [x for x in rs if x["scene"] == scene][-10:]]
         judged = sum(r["edges_rejected_by_gt"] + r["edges_certified"] for r in rs)
         out[m] = {
             "queries": len(rs), "certified": len(found),
@@ -246,13 +260,15 @@ def main(argv: list[str] | None = None) -> dict:
     a_g = (g["total_seconds"] - g["gt_seconds"]) / g["queries"]
     a_r = (rm["total_seconds"] - rm["gt_seconds"]) / rm["queries"]
     measured_c = g["gt_seconds"] / max(g["gt_checks_per_query"] * g["queries"], 1)
-    break_even = (a_r - a_g) / (n_g - n_r) if n_g > n_r else math.inf
+    break_even = ratio_cost(a_r, n_r, a_g, n_g, 1.0)
+    third = ratio_cost(a_r, n_r, a_g, n_g, 1 / 3)
     meta = {"scenes": scenes, "queries": args.queries, "time_s": args.time, "lazyprm_time_s": args.lazyprm_time,
             "train": args.train, "seed": args.seed, "quick": args.quick, "stream": args.stream, "model": args.model,
             "methods": list(methods(args)), "model_settings": settings or "paper",
             "machine": f"{platform.machine()} {platform.processor()}, {platform.python_version()}",
             "elapsed_s": elapsed, "measured_gt_us_per_check": 1e6 * measured_c,
-            "break_even_gt_us_per_check": 1e6 * break_even if math.isfinite(break_even) else None}
+            "break_even_gt_us_per_check": 1e6 * break_even if math.isfinite(break_even) else None,
+            "third_gt_us_per_check": 1e6 * third if math.isfinite(third) else None}
     result = {"meta": meta, "preparation": prep, "per_scene": per_scene, "overall": overall, "ratios": ratios}
     args.out.mkdir(parents=True, exist_ok=True)
     buf = io.StringIO()
@@ -306,7 +322,9 @@ def _markdown(res: dict) -> str:
         f"(target <= 0.5: {'met' if r['loop_checks_roadmap_over_lazyprm'] <= 0.5 else 'NOT met'}); all GT checks: "
         f"{r['checks_roadmap_over_lazyprm']:.2f}",
         f"- measured ground-truth cost {f(m['measured_gt_us_per_check'], 0)} us per check; break-even cost above which "
-        f"the roadmap beats ground-truth planning per query: {f(m['break_even_gt_us_per_check'], 0)} us",
+        f"the roadmap beats ground-truth planning per query: {f(m['break_even_gt_us_per_check'], 0)} us; above which "
+        f"its total is <= 1/3 of ground truth's: {f(m.get('third_gt_us_per_check'), 0)} us (ground truth's cost per "
+        "check scaled, both sides' time outside ground truth as measured)",
         "", "## Once per scene (not in the totals)", "",
     ]
     for scene, p in res["preparation"].items():

@@ -19,6 +19,7 @@ Configurations for a scene are (N, dof) radians, arms in file order, joints 1..7
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import math
@@ -126,12 +127,13 @@ class Scene:
         """Upper joint limits (dof,) radians, arms in order."""
         return np.tile(np.array(self.robot.joint_limits)[:, 1], len(self.arms))
 
-    @property
+    @functools.cached_property
     def fingerprint(self) -> str:
         """A stable hash (16 hex digits) of the geometry that decides collisions.
 
         Covers the robot file name and limits, the arms, the obstacles and the collision rules;
-        not the name, provenance or where the file lies.
+        not the name, provenance or where the file lies. Computed once per scene object (the
+        scene is frozen; every planner call reads it).
         """
         return fingerprint(self)
 

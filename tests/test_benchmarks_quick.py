@@ -94,6 +94,9 @@ def check_query_stream(out: Path) -> None:
     r = _json(out, "summary.json")
     assert r["meta"]["quick"] and (out / "queries.csv").stat().st_size > 0
     assert {"groundtruth", "roadmap", "lazyprm"} <= set(r["overall"])
+    m = r["meta"]
+    if m["break_even_gt_us_per_check"] is not None and m["third_gt_us_per_check"] is not None:
+        assert m["third_gt_us_per_check"] >= m["break_even_gt_us_per_check"]  # 1/3 of the time needs a dearer check
 
 
 #: Consistency checks by benchmark; a benchmark without one is checked for written Markdown and JSON.

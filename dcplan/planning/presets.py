@@ -261,9 +261,25 @@ def _check_range(where: str, key: str, value: Any) -> None:
     raise PlanningError(f"{where}: expected {want}, got {value!r}")
 
 
+#: Parsed preset files by (path, modification time, size): a planner call loads its preset, and
+#: parsing the shipped YAML files took ~4 ms a call (a learned roadmap plans many short growths).
+_PARSED: dict[tuple[str, int, int], dict[str, Preset]] = {}
+
+
 def load_preset_file(path: str | Path) -> dict[str, Preset]:
-    """All presets of one file, by name."""
+    """All presets of one file, by name (parsed once while the file is unchanged)."""
     path = Path(path)
+    try:
+        st = path.stat()
+    except OSError as exc:
+        raise PlanningError(f"{path}: cannot read preset file ({exc.strerror})") from None
+    key = (str(path.resolve()), st.st_mtime_ns, st.st_size)
+    if key not in _PARSED:
+        _PARSED[key] = _parse_preset_file(path)
+    return dict(_PARSED[key])
+
+
+def _parse_preset_file(path: Path) -> dict[str, Preset]:
     try:
         data = load_yaml(path, "YAML preset")
     except OSError as exc:

@@ -71,6 +71,11 @@ PRIOR_SPACING = 8
 #: start and goal: ground truth planning is the better bet).
 MAX_GROWTHS = 12
 MAX_FAILED_GROWTHS = 2
+#: Tried on the shipped pareto-0/-2 streams (50 queries, paper model) and not kept, none faster
+#: beyond the run-to-run spread (~10 %): judging every new edge with the prior in one batch
+#: (pareto-2 10.2 s vs 9.9 s), joining endpoints to 30 neighbours instead of 10 (9.2 vs 9.9 s;
+#: pareto-0 19.5 vs 18.5 s), and growing across the gap between the parts of the roadmap that
+#: hold start and goal instead of from start to goal (pareto-0 23.0 vs 19.5 s).
 #: Searches a query may still run once its growth is spent (the roadmap's other routes; measured on
 #: pareto-2, where half the queries have no solution, unbounded searches took the whole budget).
 ROUNDS_AFTER_GROWTH = 25
