@@ -29,6 +29,10 @@ from .scene import Scene
 from .world import World, quiet_pybullet_import
 
 BASE = -1  # PyBullet's link index of a body's base
+#: Contacts shallower than this (metres) are confirmed by a fresh closest-point query (see
+#: ``GroundTruth._penetrates``): PyBullet's persistent contact points make grazing verdicts depend
+#: on the state checked before.
+SHALLOW = 1e-3
 
 
 @dataclass(frozen=True)
@@ -237,9 +241,27 @@ class GroundTruth:
         w.set_configuration(q)
         p.performCollisionDetection(physicsClientId=w.client)
         for c in p.getContactPoints(physicsClientId=w.client):
-            if c[8] < 0.0 and self._counts(c[1], c[3], c[2], c[4]):
+            if self._penetrates(c):
                 return True
         return False
+
+    def _penetrates(self, c: tuple) -> bool:
+        """Whether contact point ``c`` (PyBullet's tuple) is a counted collision at the current state.
+
+        A shallow contact (depth under :data:`SHALLOW` metres) is confirmed by a fresh closest-point
+        query of its pair: PyBullet keeps contact points from earlier states in its persistent
+        manifolds, so a grazing state could otherwise be called colliding or not depending on the
+        state checked before it (measured: -0.09 mm reported after the neighbouring edge state,
+        +0.25 mm by closest points, free when checked first). Deeper contacts are taken as they are.
+        """
+        import pybullet as p
+
+        if not (c[8] < 0.0 and self._counts(c[1], c[3], c[2], c[4])):
+            return False
+        if c[8] < -SHALLOW:
+            return True
+        near = p.getClosestPoints(c[1], c[2], 0.0, linkIndexA=c[3], linkIndexB=c[4], physicsClientId=self.world.client)
+        return any(k[8] < 0.0 for k in near)
 
     def colliding_pairs(self, q: NDArray[np.float64]) -> set[tuple[tuple[int, int], tuple[int, int] | None]]:
         """Counted contacts at one configuration ``q`` (dof,) radians, as pairs of arm links.
@@ -257,7 +279,7 @@ class GroundTruth:
         arm_of = {body: i for i, body in enumerate(w.arms)}
         pairs: set[tuple[tuple[int, int], tuple[int, int] | None]] = set()
         for c in p.getContactPoints(physicsClientId=w.client):
-            if c[8] < 0.0 and self._counts(c[1], c[3], c[2], c[4]):
+            if self._penetrates(c):
                 ends = sorted((arm_of[b], link - BASE) for b, link in ((c[1], c[3]), (c[2], c[4])) if b in arm_of)
                 pairs.add((ends[0], ends[1] if len(ends) > 1 else None))
         return pairs

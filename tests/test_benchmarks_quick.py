@@ -99,6 +99,19 @@ def check_query_stream(out: Path) -> None:
         assert m["third_gt_us_per_check"] >= m["break_even_gt_us_per_check"]  # 1/3 of the time needs a dearer check
 
 
+def check_stream_finetune(out: Path) -> None:
+    r = _json(out, "summary.json")
+    assert r["meta"]["quick"] and r["scenes"]
+    for row in r["scenes"]:
+        assert 0 < row["harvest_used"] <= row["recorded_first_half"]
+        assert row["second_half_original"]["queries"] == row["second_half_finetuned"]["queries"] == row["queries"] // 2
+        for which in ("original", "finetuned"):
+            v = row["visited_second_half"][which]
+            assert v["of"] == row["visited_second_half"]["states"] and 0 <= v["says_free"] <= v["of"]
+            p = v["p_collides_given_free"]
+            assert math.isnan(p) or 0.0 <= p <= 1.0
+
+
 #: Consistency checks by benchmark; a benchmark without one is checked for written Markdown and JSON.
 CHECKS: dict[str, Callable[[Path], None]] = {
     "groundtruth_kinematics": check_groundtruth_kinematics,
@@ -106,6 +119,7 @@ CHECKS: dict[str, Callable[[Path], None]] = {
     "planning_success": check_planning_success,
     "checker_cost": check_checker_cost,
     "query_stream": check_query_stream,
+    "stream_finetune": check_stream_finetune,
 }
 
 

@@ -119,3 +119,31 @@ def test_warm_pool_is_reused_across_calls(demo_scene):
     np.testing.assert_array_equal(first, gt.check(q1))
     np.testing.assert_array_equal(second, gt.check(q2))
     gt.close()
+
+
+#: Two neighbouring states of a certified path on paper/pareto-2 (the learned roadmap, query 16
+#: of the shipped stream): GRAZE passes 0.25 mm from an obstacle; PyBullet reported it colliding
+#: (-0.09 mm) when PREV was checked just before, from a contact point kept from PREV.
+PREV = [-2.108099196557254, -0.6177721394531979, 1.7451473433862577, -0.9737308244946541, 0.04176803206329971,
+        -0.5422692823250356, -0.10566391252239726, 0.7923747182463148, -0.8828311170172221, -1.157921980729547,
+        -0.8391116921824725, 1.9530148424592608, -1.1347252352508028, 1.3380850666852093, 0.3237873381041195,
+        0.15508557236284903, 1.3770772923913701, -0.1371347262176842, -1.3091773552175958, 0.5897179265287649,
+        0.5587800039853679]
+GRAZE = [-2.110607409217977, -0.6114319562924416, 1.7460273550231542, -0.9726760358026911, 0.04787893077959349,
+         -0.5418216486745957, -0.09821844487104947, 0.7926240811132812, -0.8800941190184022, -1.1458730053588622,
+         -0.8388646253130437, 1.947148420691063, -1.1324628975303517, 1.3453149456800226, 0.3185723605978681,
+         0.14920915478515806, 1.3677311111521957, -0.12862445807204648, -1.2998769488399498, 0.5788803823891051,
+         0.5690486921791711]
+
+
+def test_a_grazing_verdict_does_not_depend_on_the_state_checked_before():
+    from dcplan.groundtruth import GroundTruth
+    from dcplan.scene import load_scene
+
+    scene = load_scene("paper/pareto-2")
+    fresh = GroundTruth(scene)
+    assert not fresh.collides_one(np.array(GRAZE))
+    after = GroundTruth(scene)
+    assert list(after.check(np.array([PREV, GRAZE]))) == [False, False]
+    assert 0.0 < float(after.clearances(np.array(GRAZE)[None], 0.01)[0]) < 1e-3  # truly grazing, truly free
+    assert not after.colliding_pairs(np.array(GRAZE))

@@ -38,6 +38,8 @@ def is_exact(checker: Any) -> bool:
     """Whether ``checker`` is the ground truth (its answers are labels)."""
     from ..groundtruth import GroundTruth
 
+    while isinstance(checker, RecordingChecker):  # a recording wrapper answers as what it wraps
+        checker = checker.checker
     return isinstance(checker, GroundTruth)
 
 
@@ -89,6 +91,34 @@ class Recorder:
     @property
     def collides(self) -> NDArray[np.bool_]:
         return self._c[: self.n].copy()
+
+
+class RecordingChecker:
+    """A checker that records every state it is asked about and its answer (``recorder``).
+
+    Wraps ``checker`` (``check(Q) -> bool[N]``, optionally ``collides_one(q) -> bool``); every other
+    attribute (ground truth's ``n_checked`` and ``seconds`` counters, ...) is the wrapped checker's.
+    Wrapping ground truth records its verdicts on the states a planner visited: labelled data
+    that :func:`dcplan.models.train_model` takes.
+    """
+
+    def __init__(self, checker: Any, dof: int) -> None:
+        self.checker = checker
+        self.recorder = Recorder(dof)
+        self._one = single_state_function(checker)
+
+    def check(self, q: NDArray[np.float64]) -> NDArray[np.bool_]:
+        out = np.asarray(self.checker.check(q), dtype=bool)
+        self.recorder.add(q, out)
+        return out
+
+    def collides_one(self, q: NDArray[np.float64]) -> bool:
+        out = bool(self._one(q))
+        self.recorder.add(q, out)
+        return out
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.checker, name)
 
 
 @dataclass
