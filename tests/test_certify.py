@@ -353,3 +353,23 @@ def test_cli_plan_certify_verify_exact(tmp_path, capsys):
     assert code == 0 and "along the whole path (exact)" in capsys.readouterr().out
     data = json.loads(out.read_text())
     assert data["certified"]["detail"]["verification"][0]["initial"]["verdict"] == "certified"
+
+
+def test_a_ground_truth_fallback_tree_joins_the_memory(demo_scene, gt, queries):
+    """What ground truth's planner explored stays: its states as free vertices, its edges with a free
+    prior (still certified before a path uses them), its start and goal as the query's vertices."""
+    s, g = queries[0]
+    rm = LazyRoadmap(demo_scene, 0.02, prior=None, tree_neighbors=3)
+    ids = (rm.vertex(s), rm.vertex(g))
+    assert rm.vertex(s) == ids[0]  # an endpoint asked again is the same vertex
+    rng = np.random.default_rng(0)
+    inner = rng.uniform(demo_scene.lower, demo_scene.upper, (4, demo_scene.dof))
+    states = np.vstack([s, inner, g])  # the planner's graph: its start 0, goal 5
+    edges = np.array([[0, 1], [1, 2], [2, 3], [3, 4], [4, 5]])
+    n0 = rm.n_vertices
+    rm.add_tree(states, edges, np.array([0, 5]), ids, vertex_state=FREE)
+    assert rm.n_vertices == n0 + 4 and np.all(rm.v_gt[n0:] == FREE)
+    for a, b in [(ids[0], n0), (n0 + 3, ids[1])]:  # the tree's ends are the query's vertices
+        e = rm.edge_id(a, b)
+        assert rm.e_prior[e] == FREE and rm.e_gt[e] == 0  # presumed free, not yet certified
+    assert rm.shortest_path(ids[0], ids[1], use_prior=True) is not None
