@@ -275,6 +275,8 @@ class LazyRoadmap:
         self.e_prior_at = np.zeros(0, dtype=np.int64)  # corrections counted when the prior judged the edge
         self.corrections = Corrections(self.dof, self.hit_radius)
         self._edge_index: dict[tuple[int, int], int] = {}
+        self._csr: Any = None  # the search graph's structure (see _graph)
+        self._csr_pos = np.zeros(0, dtype=np.int64)
         self.queries = 0
 
     # ------------------------------------------------------------------ graph
@@ -339,20 +341,32 @@ class LazyRoadmap:
         self.add_edges(pairs)
 
     def _graph(self, use_prior: bool) -> Any:
+        """The search graph: both directions of every edge, weight inf where the edge is not usable.
+
+        The sparse structure is rebuilt only when vertices or edges were added; otherwise only the
+        weights are rewritten (a search runs after every rejected edge: rebuilding took half of it).
+        """
         ok = self.e_gt != COLLIDES
         if use_prior:
             ok &= self.e_prior != COLLIDES
         ok &= (self.v_gt[self.ea] != COLLIDES) & (self.v_gt[self.eb] != COLLIDES)
-        w = np.where(self.e_gt == FREE, self.certified_discount, 1.0) * self.elen + 1e-9
-        a, b, w = self.ea[ok], self.eb[ok], w[ok]
-        n = self.n_vertices
-        return csr_matrix((np.r_[w, w], (np.r_[a, b], np.r_[b, a])), shape=(n, n))
+        w = np.where(ok, np.where(self.e_gt == FREE, self.certified_discount, 1.0) * self.elen + 1e-9, np.inf)
+        n, m = self.n_vertices, self.n_edges
+        if self._csr is None or self._csr.shape[0] != n or len(self._csr_pos) != 2 * m:
+            rows, cols = np.r_[self.ea, self.eb], np.r_[self.eb, self.ea]
+            order = np.lexsort((cols, rows))
+            indptr = np.r_[0, np.cumsum(np.bincount(rows, minlength=n))]
+            self._csr = csr_matrix((np.zeros(2 * m), cols[order], indptr), shape=(n, n))
+            self._csr_pos = np.empty(2 * m, dtype=np.int64)
+            self._csr_pos[order] = np.arange(2 * m)
+        self._csr.data[self._csr_pos] = np.r_[w, w]
+        return self._csr
 
     def shortest_path(self, s: int, g: int, use_prior: bool = True) -> list[int] | None:
         """Vertex indices of the cheapest s -> g path over usable edges, or None."""
         if self.n_edges == 0:
             return None
-        dist, pred = dijkstra(self._graph(use_prior), directed=False, indices=s, return_predecessors=True)
+        dist, pred = dijkstra(self._graph(use_prior), directed=True, indices=s, return_predecessors=True)
         if not np.isfinite(dist[g]):
             return None
         path = [g]
