@@ -74,7 +74,7 @@ def run_scene(name: str, args: argparse.Namespace, model_settings: dict) -> tupl
     model, trained = cached_model(scene, "deepcollide", args.train, args.seed, model_settings, progress=False)
     prep = {"model_seconds": time.perf_counter() - t0, "trained_now": trained,
             "train_seconds": model.training_summary_.get("train_seconds"), "train_samples": args.train,
-            "settings": model_settings or "paper (defaults)", "model_file": str(model_path_of(scene, args, model_settings))}
+            "settings": model_settings or "paper (defaults)", "model_file": model.provenance_["path"]}
     queries = stream_queries(scene, gt, args)
     fresh = GroundTruth(scene)  # the independent re-check
     rows: list[dict] = []
@@ -140,12 +140,6 @@ def stream_queries(scene, gt: GroundTruth, args: argparse.Namespace) -> list:
         return list(zip(problems.starts[: args.queries], problems.goals[: args.queries]))
     rng = np.random.default_rng(args.seed + 11)
     return [random_query(scene, rng, gt) for _ in range(args.queries)]
-
-
-def model_path_of(scene, args: argparse.Namespace, settings: dict) -> Path:
-    from dcplan.cache import model_path
-
-    return model_path(scene, "deepcollide", args.train, args.seed, settings)
 
 
 def methods(args: argparse.Namespace) -> tuple[str, ...]:
@@ -215,10 +209,8 @@ def main(argv: list[str] | None = None) -> dict:
                     "(default: the setting's, 30000 for the paper's)")
     ap.add_argument("--model", default="deepcollide", choices=sorted(NAMED_SETTINGS),
                     help="the learned prior's DeepCollide setting (default the paper's)")
-    ap.add_argument("--stream", choices=("solvable", "random"), default="solvable",
-                    help="solvable: the shipped benchmarks/problems/<scene>-stream.json pairs (free endpoints, "
-                    "colliding straight line, each solved by ground-truth RRTConnect within 20 s when made); "
-                    "random: fresh pairs with --seed (free endpoints, colliding line; some have no solution)")
+    ap.add_argument("--stream", choices=tuple(STREAMS), default="solvable",
+                    help="; ".join(f"{k}: {v}" for k, v in STREAMS.items()))
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--ablate-corrections", action="store_true",
                     help=f"also run {CORRECTED}: the learned roadmap with ground truth's corrections")
@@ -227,14 +219,14 @@ def main(argv: list[str] | None = None) -> dict:
     args = ap.parse_args(argv)
     settings, default_train = NAMED_SETTINGS[args.model]
     settings = dict(settings)
-    args.train = args.train or default_train
+    args.train = default_train if args.train is None else args.train
     if args.quick:
         for k, v in QUICK.items():
             setattr(args, k, v)
         settings = dict(QUICK_MODEL)
         args.stream = "random"  # the demo scene ships no stream
-    if args.queries < 1 or not args.time > 0 or not args.lazyprm_time > 0:
-        ap.error("--queries, --time and --lazyprm-time must be positive")
+    if args.queries < 1 or args.train < 1 or not args.time > 0 or not args.lazyprm_time > 0:
+        ap.error("--queries, --train, --time and --lazyprm-time must be positive")
     set_ompl_log_level("error")
     started = time.perf_counter()
     scenes = [s for s in args.scenes.split(",") if s]
@@ -284,9 +276,14 @@ def main(argv: list[str] | None = None) -> dict:
     return result
 
 
+def cell(v: float | None, digits: int = 2) -> str:
+    """A table cell: ``v`` with ``digits`` decimals, or "-" when it is None or not finite."""
+    return "-" if v is None or (isinstance(v, float) and not math.isfinite(v)) else f"{v:.{digits}f}"
+
+
 def _markdown(res: dict) -> str:
     m = res["meta"]
-    f = lambda v, d=2: "-" if v is None or (isinstance(v, float) and not math.isfinite(v)) else f"{v:.{d}f}"  # noqa: E731
+    f = cell
     lines = [
         "# Certified query stream: persistent learned roadmap vs ground-truth planning", "",
         f"Scenes {', '.join(m['scenes'])}; {m['queries']} queries each ({STREAMS[m['stream']]}), "

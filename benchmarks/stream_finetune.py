@@ -33,17 +33,18 @@ from pathlib import Path
 import numpy as np
 
 from dcplan.cache import TEST_SEED_OFFSET, cached_model, cached_uniform
-from dcplan.dataset import Dataset, concatenate
+from dcplan.dataset import concatenate
 from dcplan.files import atomic_write_text
 from dcplan.groundtruth import GroundTruth
 from dcplan.models import train_model
 from dcplan.planning import set_ompl_log_level
 from dcplan.planning.certify import Certifier
 from dcplan.planning.checkers import Recorder, RecordingChecker
+from dcplan.planning.harvest import harvested_dataset
 from dcplan.scene import load_scene
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from query_stream import stream_queries  # noqa: E402  (one place for the stream's queries)
+from query_stream import cell, stream_queries  # noqa: E402  (one place for the stream's queries and cells)
 
 QUICK = {"scenes": "demo", "queries": 8, "time": 3.0, "train": 3000, "harvest_cap": 3000}
 QUICK_MODEL = {"L": 6, "width": 64, "epochs": 15, "patience": 0, "threads": 1}
@@ -70,15 +71,6 @@ def run_half(cert: Certifier, queries: list, time_limit: float, seed0: int) -> d
             "learned_share": float(np.mean([r.source == "learned" for r in found])) if found else math.nan}
 
 
-def distinct(rec: Recorder) -> tuple[np.ndarray, np.ndarray]:
-    q, c = rec.q, rec.collides
-    if len(q) == 0:
-        return q, c
-    _, first = np.unique(q, axis=0, return_index=True)
-    first = np.sort(first)
-    return q[first], c[first]
-
-
 def run_scene(name: str, args: argparse.Namespace, settings: dict) -> dict:
     scene = load_scene(name)
     gt = GroundTruth(scene)
@@ -90,17 +82,18 @@ def run_scene(name: str, args: argparse.Namespace, settings: dict) -> dict:
 
     cert = Certifier(scene, rec, m0, strategy="roadmap", seed=args.seed)
     a = run_half(cert, first, args.time, args.seed)
-    qa, ca = distinct(rec.recorder)
+    visited_a, _ = harvested_dataset(scene, rec.recorder, exact=True, seed=args.seed)
     memory = copy.deepcopy(cert.memory)  # the roadmap after the first half, for both second halves
 
     rec.recorder = Recorder(scene.dof)
     b0 = run_half(cert, second, args.time, args.seed + half)
-    qb, cb = distinct(rec.recorder)
+    visited_b, _ = harvested_dataset(scene, rec.recorder, exact=True, seed=args.seed)
+    qb, cb = visited_b.q, visited_b.collides
 
     rng = np.random.default_rng(args.seed + 5)
-    keep = np.sort(rng.permutation(len(qa))[: args.harvest_cap])
+    keep = np.sort(rng.permutation(len(visited_a))[: args.harvest_cap])
     uniform = cached_uniform(scene, args.train, args.seed)
-    harvest = Dataset(qa[keep], ca[keep], scene.fingerprint, scene.name, "harvest", args.seed)
+    harvest = visited_a.subset(keep)
     t0 = time.perf_counter()
     m1 = train_model("deepcollide", scene, concatenate([uniform, harvest]), dict(settings), progress=False)
     train_s = time.perf_counter() - t0
@@ -111,7 +104,8 @@ def run_scene(name: str, args: argparse.Namespace, settings: dict) -> dict:
     test = cached_uniform(scene, 5000, args.seed + TEST_SEED_OFFSET)
     gt.close()
     out = {"scene": name, "queries": len(queries), "model_trained_now": trained0,
-           "first_half": a, "recorded_first_half": len(qa), "recorded_first_half_colliding": float(ca.mean()) if len(ca) else math.nan,
+           "first_half": a, "recorded_first_half": len(visited_a),
+           "recorded_first_half_colliding": visited_a.occupancy,
            "harvest_used": len(keep), "finetune_train_seconds": train_s,
            "second_half_original": b0, "second_half_finetuned": b1,
            "visited_second_half": {"states": len(qb), "colliding": float(cb.mean()) if len(cb) else math.nan,
@@ -128,7 +122,7 @@ def run_scene(name: str, args: argparse.Namespace, settings: dict) -> dict:
 
 def _markdown(res: dict) -> str:
     m = res["meta"]
-    f = lambda v, d=1: "-" if v is None or (isinstance(v, float) and not math.isfinite(v)) else f"{v:.{d}f}"  # noqa: E731
+    f = lambda v, d=1: cell(v, d)  # noqa: E731
     lines = [
         "# Fine-tuning the learned prior on ground truth's verdicts along the stream", "",
         f"Scenes {', '.join(m['scenes'])}; {m['queries']} stream queries each ({m['stream']}), {m['time_s']} s per "
@@ -175,8 +169,8 @@ def main(argv: list[str] | None = None) -> dict:
             setattr(args, k, v)
         settings = dict(QUICK_MODEL)
         args.stream = "random"
-    if args.queries < 2 or not args.time > 0 or args.harvest_cap < 1:
-        ap.error("--queries must be >= 2, --time and --harvest-cap positive")
+    if args.queries < 2 or args.train < 1 or not args.time > 0 or args.harvest_cap < 1:
+        ap.error("--queries must be >= 2, --train, --time and --harvest-cap positive")
     set_ompl_log_level("error")
     started = time.perf_counter()
     scenes = [s for s in args.scenes.split(",") if s]
