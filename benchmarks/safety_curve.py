@@ -17,13 +17,17 @@ samples with seed ``--seed``):
 - ``paper``: DeepCollide, the paper's recipe (L1 loss; the pre-existing cached file when there);
 - ``fast``: DeepCollide fast setting (L 8, width 64), L1 loss;
 - ``fast-logistic``: the fast setting with the logistic loss (scores that carry uncertainty);
-- ``fast-logistic-cCM``: the same trained on labels with a clearance of CM centimetres
-  (``dcplan data --clearance``; ``--clearances`` lists the CMs);
+- ``fast-logistic-cCMcm``: the same trained on labels with a clearance of CM centimetres
+  (``dcplan data --clearance``);
+- ``fast-plus-logistic`` and ``fast-plus-logistic-cCMcm``: the same with the recommended fast
+  setting's data and schedule (``deepcollide-fast-plus``: 300,000 uniform samples whatever
+  ``--train`` says, 12 epochs);
 - ``fastron``: Fastron FK, the authors' setting.
 
 Writes to ``--out``: ``runs.csv`` (every run), ``curve.csv`` / ``summary.json`` / ``summary.md``
-(the curve table per scene group, the calibration table, the best point per target, settings,
-elapsed seconds), ``found_valid.png`` (found % against valid %), ``calibration.png``.
+(the curve table per scene group, the calibration table, the best point per target, the
+dominance table: each raw-threshold point against the calibrated points of the same model that
+find at least as often, settings, elapsed seconds), ``found_valid.png`` (found % against valid %), ``calibration.png``.
 
     python benchmarks/safety_curve.py [--scenes paper/dof-2arms-0,...] [--models fast-logistic,...]
         [--eps 0.02,0.05,0.1,0.2] [--thresholds 0] [--time 5] [--train 30000] [--out results/safety_curve]
@@ -55,6 +59,7 @@ from dcplan.dataset import Dataset, sample_uniform
 from dcplan.errors import DcplanError
 from dcplan.files import atomic_write_text
 from dcplan.models import calibrate, load_model, train_model
+from dcplan.models.deepcollide import FAST_PLUS_SETTING, PLUS_TRAIN
 from dcplan.planbench import FIELDS, CheckerEntry, run_plan_benchmark
 from dcplan.planning import load_preset
 from dcplan.problems import ProblemSet, load_problems
@@ -92,9 +97,19 @@ def _clearance_model(scene: Any, n: int, seed: int, settings: dict, clearance: f
     return model
 
 
+MODEL_NAMES = "paper, fast, fast-logistic, fast-logistic-cCMcm, fast-plus-logistic, fast-plus-logistic-cCMcm, fastron"
+
+
 def get_model(name: str, scene: Any, n: int, seed: int, quick: bool) -> Any:
     """The model ``name`` (see the module docstring) for ``scene``, cached."""
     small = {"epochs": 5} if quick else {}
+    if name.startswith("fast-plus-logistic"):
+        settings = {**FAST_PLUS_SETTING, "loss": "logistic", **small}
+        n = n if quick else PLUS_TRAIN
+        if name == "fast-plus-logistic":
+            return cached_model(scene, "deepcollide", n, seed, settings)[0]
+        if name.startswith("fast-plus-logistic-c") and name.endswith("cm"):
+            return _clearance_model(scene, n, seed, settings, float(name[len("fast-plus-logistic-c"):-2]) / 100)
     if name == "paper":
         legacy = _legacy_paper_model(scene, n, seed)
         return load_model(legacy, scene) if legacy.exists() else cached_model(scene, "deepcollide", n, seed, small)[0]
@@ -108,7 +123,7 @@ def get_model(name: str, scene: Any, n: int, seed: int, quick: bool) -> Any:
     if name == "fastron":
         settings = {"gamma": 10, "beta": 100, "max_support_points": 300, "max_updates": 600} if quick else FASTRON
         return cached_model(scene, "fastron", n, seed, settings)[0]
-    raise DcplanError(f"--models: unknown model {name!r}; expected paper, fast, fast-logistic, fast-logistic-cCMcm, fastron")
+    raise DcplanError(f"--models: unknown model {name!r}; expected one of {MODEL_NAMES}")
 
 
 def calibration_rows(model_name: str, scene: Any, model: Any, test: Dataset, eps_list: list[float]) -> list[dict]:
@@ -163,6 +178,28 @@ def best_points(table: list[dict]) -> dict[str, dict]:
         out[g] = {"target_valid_pct": valid_t, "target_found_pct": found_t,
                   "best_with_found_target": best, "best_valid": top,
                   "met": bool(best and best["valid_pct"] >= valid_t)}
+    return out
+
+
+def dominance(table: list[dict]) -> list[dict]:
+    """Per (group, model) and raw-threshold point: does a calibrated point match it?
+
+    For each raw point (``thr ...``: found f, valid v), the calibrated points (``eps ...``) of the
+    same model and group with found >= f; the raw point is dominated when one of them has valid >= v.
+    ``best_calibrated`` is None when no calibrated point finds as often (the curve does not reach it).
+    """
+    out = []
+    for g, m in dict.fromkeys((t["group"], t["model"]) for t in table):
+        pts = [t for t in table if (t["group"], t["model"]) == (g, m)]
+        cal = [t for t in pts if t["knob"].startswith("eps")]
+        for r in (t for t in pts if t["knob"].startswith("thr")):
+            reach = [c for c in cal if c["found_pct"] >= r["found_pct"]]
+            best = max(reach, key=lambda c: (c["valid_pct"], c["found_pct"])) if reach else None
+            out.append({"group": g, "model": m, "raw": r["knob"], "raw_found_pct": r["found_pct"],
+                        "raw_valid_pct": r["valid_pct"], "best_calibrated": best["knob"] if best else None,
+                        "calibrated_found_pct": best["found_pct"] if best else math.nan,
+                        "calibrated_valid_pct": best["valid_pct"] if best else math.nan,
+                        "dominated": bool(best and best["valid_pct"] >= r["valid_pct"])})
     return out
 
 
@@ -237,7 +274,9 @@ def write_outputs(out: Path, args: argparse.Namespace, rows: list[dict], table: 
             "problems_per_scene": args.problems, "calibration_samples": args.calibration, "test_samples": args.test,
             "segment_fraction": args.segment_fraction, "recheck": args.recheck, "preset": "RRTConnect", "quick": args.quick,
             "machine": f"{platform.machine()}, {platform.processor()}", "elapsed_s": elapsed}
-    summary = {"meta": meta, "curve": table, "calibration": cal, "reliability": reliability, "best": best}
+    dom = dominance(table)
+    summary = {"meta": meta, "curve": table, "calibration": cal, "reliability": reliability, "best": best,
+               "dominance": dom}
     atomic_write_text(out / "summary.json", json.dumps(summary, indent=1, default=float))
     lines = [
         "# Safety curve: planning with the learned checker alone",
@@ -268,6 +307,17 @@ def write_outputs(out: Path, args: argparse.Namespace, rows: list[dict], table: 
                         if bp else "no point reaches the found target; ")
                      + f"({'met' if b['met'] else 'missed'}); most valid: {top['model']} {top['knob']} "
                      f"(found {top['found_pct']:.0f} %, valid {top['valid_pct']:.0f} %)")
+    if dom:
+        lines += ["", "## Calibrated knob against the raw threshold (same model and group)", "",
+                  "A raw point is dominated when a calibrated point of the same model finds at least as often "
+                  "with at least as many valid paths.", "",
+                  "| group | model | raw knob | found % | valid % | best calibrated at >= that found % | found % "
+                  "| valid % | dominated |", "|---|---|---|---:|---:|---|---:|---:|---|"]
+        for d in dom:
+            lines.append(f"| {d['group']} | {d['model']} | {d['raw']} | {_f(d['raw_found_pct'])} | "
+                         f"{_f(d['raw_valid_pct'])} | {d['best_calibrated'] or 'none finds as often'} | "
+                         f"{_f(d['calibrated_found_pct'])} | {_f(d['calibrated_valid_pct'])} | "
+                         f"{'yes' if d['dominated'] else 'NO'} |")
     lines += ["", "## Calibration on held-out data (exact labels)", "",
               "| scene | model | EPS | threshold | says free | measured P(collides \\| says free) | within 2 points |",
               "|---|---|---:|---:|---:|---:|---|"]
@@ -290,7 +340,7 @@ def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenes", default=SCENES, help="comma-separated scenes with shipped test problems")
     ap.add_argument("--models", default="paper,fast-logistic,fast-logistic-c2cm,fastron",
-                    help="comma-separated: paper, fast, fast-logistic, fast-logistic-cCMcm, fastron")
+                    help=f"comma-separated: {MODEL_NAMES}")
     ap.add_argument("--eps", type=_floats, default=[0.02, 0.05, 0.1, 0.2], help="calibrated knob values")
     ap.add_argument("--thresholds", type=_floats, default=[0.0], help="raw thresholds (the old knob)")
     ap.add_argument("--trust-endpoints", type=float, default=None, metavar="RAD",

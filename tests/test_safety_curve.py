@@ -58,3 +58,18 @@ def test_recheck_rejects_what_the_model_rejects_finer(demo_scene):
     r = plan_rechecked(demo_scene, gt, free[0], free[1], factor=4, time=3.0, seed=1)
     if r.exact:  # what it returns passes the finer check
         assert recheck_path(gt, r.waypoints, r.resolution / 4) and "rechecked" in r.status
+
+
+def test_dominance_compares_each_raw_point_with_calibrated_points_that_find_as_often():
+    bench = load_benchmark("safety_curve")
+
+    def pt(model, knob, found, valid):
+        return {"group": "21 DoF (pareto)", "model": model, "knob": knob, "found_pct": found, "valid_pct": valid}
+
+    table = [pt("m", "thr -1", 80, 30), pt("m", "thr 0", 95, 10), pt("m", "eps 0.02", 85, 40),
+             pt("m", "eps 0.1", 90, 5), pt("other", "thr 0", 50, 50), pt("other", "eps 0.02", 60, 20)]
+    dom = {(d["model"], d["raw"]): d for d in bench.dominance(table)}
+    assert set(dom) == {("m", "thr -1"), ("m", "thr 0"), ("other", "thr 0")}  # per model, raw points only
+    assert dom["m", "thr -1"]["dominated"] and dom["m", "thr -1"]["best_calibrated"] == "eps 0.02"
+    assert not dom["m", "thr 0"]["dominated"] and dom["m", "thr 0"]["best_calibrated"] is None  # none finds 95 %
+    assert not dom["other", "thr 0"]["dominated"]  # finds more often but fewer valid paths
