@@ -165,12 +165,20 @@ def curve(rows: list[dict]) -> list[dict]:
     return out
 
 
+def complete(points: list[dict]) -> list[dict]:
+    """The points that ran on every problem of their group (a knob unreachable on a scene does not
+    run there, and a point over easier scenes only is not comparable)."""
+    most = max((t["runs"] for t in points), default=0)
+    return [t for t in points if t["runs"] == most]
+
+
 def best_points(table: list[dict]) -> dict[str, dict]:
-    """Per group: the best valid % among points meeting the found target, and the best valid % overall."""
+    """Per group: the best valid % among points meeting the found target, and the best valid % overall
+    (over :func:`complete` points)."""
     target = {"14 DoF (dof-2arms)": (50, 70), "21 DoF (pareto)": (25, 50)}
     out = {}
     for g in dict.fromkeys(t["group"] for t in table):
-        pts = [t for t in table if t["group"] == g]
+        pts = complete([t for t in table if t["group"] == g])
         valid_t, found_t = target.get(g, (math.nan, 0))
         ok = [t for t in pts if t["found_pct"] >= found_t]
         best = max(ok, key=lambda t: t["valid_pct"]) if ok else None
@@ -186,11 +194,12 @@ def dominance(table: list[dict]) -> list[dict]:
 
     For each raw point (``thr ...``: found f, valid v), the calibrated points (``eps ...``) of the
     same model and group with found >= f; the raw point is dominated when one of them has valid >= v.
+    Only :func:`complete` points take part.
     ``best_calibrated`` is None when no calibrated point finds as often (the curve does not reach it).
     """
     out = []
     for g, m in dict.fromkeys((t["group"], t["model"]) for t in table):
-        pts = [t for t in table if (t["group"], t["model"]) == (g, m)]
+        pts = complete([t for t in table if (t["group"], t["model"]) == (g, m)])
         cal = [t for t in pts if t["knob"].startswith("eps")]
         for r in (t for t in pts if t["knob"].startswith("thr")):
             reach = [c for c in cal if c["found_pct"] >= r["found_pct"]]

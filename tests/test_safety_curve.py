@@ -64,7 +64,8 @@ def test_dominance_compares_each_raw_point_with_calibrated_points_that_find_as_o
     bench = load_benchmark("safety_curve")
 
     def pt(model, knob, found, valid):
-        return {"group": "21 DoF (pareto)", "model": model, "knob": knob, "found_pct": found, "valid_pct": valid}
+        return {"group": "21 DoF (pareto)", "model": model, "knob": knob, "runs": 30, "found_pct": found,
+                "valid_pct": valid}
 
     table = [pt("m", "thr -1", 80, 30), pt("m", "thr 0", 95, 10), pt("m", "eps 0.02", 85, 40),
              pt("m", "eps 0.1", 90, 5), pt("other", "thr 0", 50, 50), pt("other", "eps 0.02", 60, 20)]
@@ -73,3 +74,13 @@ def test_dominance_compares_each_raw_point_with_calibrated_points_that_find_as_o
     assert dom["m", "thr -1"]["dominated"] and dom["m", "thr -1"]["best_calibrated"] == "eps 0.02"
     assert not dom["m", "thr 0"]["dominated"] and dom["m", "thr 0"]["best_calibrated"] is None  # none finds 95 %
     assert not dom["other", "thr 0"]["dominated"]  # finds more often but fewer valid paths
+
+
+def test_points_that_skipped_a_scene_are_not_compared():
+    bench = load_benchmark("safety_curve")
+    table = [{"group": "g", "model": "m", "knob": "thr 0", "runs": 30, "found_pct": 80, "valid_pct": 30},
+             {"group": "g", "model": "m", "knob": "eps 0.005", "runs": 20, "found_pct": 90, "valid_pct": 85},
+             {"group": "g", "model": "m", "knob": "eps 0.01", "runs": 30, "found_pct": 80, "valid_pct": 20}]
+    (d,) = bench.dominance(table)
+    assert d["best_calibrated"] == "eps 0.01" and not d["dominated"]  # eps 0.005 skipped a scene
+    assert bench.best_points(table)["g"]["best_valid"]["knob"] == "thr 0"
