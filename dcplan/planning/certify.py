@@ -273,10 +273,14 @@ class Certifier:
             out.found, out.waypoints, out.source = True, chk.waypoints, source
 
     def _fallback(self, s: NDArray[np.float64], g: NDArray[np.float64], time: float, seed: int, out: Certified) -> None:
+        """Ground-truth planning with the query's ``seed``: the planning the user would have run
+        without a learned checker (in the benchmarks, the very run of the ground-truth baseline,
+        so success is compared pairwise; RRTConnect's solve time on one problem spreads widely
+        with the seed: 2-20 s on dof-2arms-0 test problem 8)."""
         from .plan import plan
 
         n, t = self.gt.n_checked, _time.perf_counter()
-        r = plan(self.scene, self.gt, s, g, preset=self.preset, time=time, seed=seed + 7, stop_on_first=True,
+        r = plan(self.scene, self.gt, s, g, preset=self.preset, time=time, seed=seed, stop_on_first=True,
                  name="groundtruth", planner_data=self.memory is not None)
         self._count(out, "fallback", n, t)
         if self.memory is not None and r.graph is not None:  # ground truth's exploration stays for later queries
