@@ -100,6 +100,17 @@ def _clearance_model(scene: Any, n: int, seed: int, settings: dict, clearance: f
 MODEL_NAMES = "paper, fast, fast-logistic, fast-logistic-cCMcm, fast-plus-logistic, fast-plus-logistic-cCMcm, fastron"
 
 
+def _clearance_of(name: str, prefix: str) -> float:
+    """Metres of a ``<prefix>CMcm`` model name; DcplanError naming --models when CM is not a number."""
+    try:
+        cm = float(name[len(prefix):-2])
+    except ValueError:
+        raise DcplanError(f"--models: {name!r}: expected {prefix}CMcm with CM a number of centimetres") from None
+    if not 0 <= cm < float("inf"):
+        raise DcplanError(f"--models: {name!r}: the clearance must be a non-negative number of centimetres")
+    return cm / 100
+
+
 def get_model(name: str, scene: Any, n: int, seed: int, quick: bool) -> Any:
     """The model ``name`` (see the module docstring) for ``scene``, cached."""
     small = {"epochs": 5} if quick else {}
@@ -109,7 +120,7 @@ def get_model(name: str, scene: Any, n: int, seed: int, quick: bool) -> Any:
         if name == "fast-plus-logistic":
             return cached_model(scene, "deepcollide", n, seed, settings)[0]
         if name.startswith("fast-plus-logistic-c") and name.endswith("cm"):
-            return _clearance_model(scene, n, seed, settings, float(name[len("fast-plus-logistic-c"):-2]) / 100)
+            return _clearance_model(scene, n, seed, settings, _clearance_of(name, "fast-plus-logistic-c"))
     if name == "paper":
         legacy = _legacy_paper_model(scene, n, seed)
         return load_model(legacy, scene) if legacy.exists() else cached_model(scene, "deepcollide", n, seed, small)[0]
@@ -118,8 +129,8 @@ def get_model(name: str, scene: Any, n: int, seed: int, quick: bool) -> Any:
     if name == "fast-logistic":
         return cached_model(scene, "deepcollide", n, seed, {**FAST, "loss": "logistic", **small})[0]
     if name.startswith("fast-logistic-c") and name.endswith("cm"):
-        cm = float(name[len("fast-logistic-c"):-2])
-        return _clearance_model(scene, n, seed, {**FAST, "loss": "logistic", **small}, cm / 100)
+        return _clearance_model(scene, n, seed, {**FAST, "loss": "logistic", **small},
+                                _clearance_of(name, "fast-logistic-c"))
     if name == "fastron":
         settings = {"gamma": 10, "beta": 100, "max_support_points": 300, "max_updates": 600} if quick else FASTRON
         return cached_model(scene, "fastron", n, seed, settings)[0]

@@ -84,3 +84,10 @@ def test_points_that_skipped_a_scene_are_not_compared():
     (d,) = bench.dominance(table)
     assert d["best_calibrated"] == "eps 0.01" and not d["dominated"]  # eps 0.005 skipped a scene
     assert bench.best_points(table)["g"]["best_valid"]["knob"] == "thr 0"
+
+
+def test_a_clearance_model_name_without_a_number_is_refused_naming_models():
+    bench = load_benchmark("safety_curve")
+    for name in ("fast-plus-logistic-cXcm", "fast-logistic-c-1cm", "fast-plus-logistic-cnancm"):
+        with pytest.raises(bench.DcplanError, match="--models"):
+            bench.get_model(name, None, 10, 0, quick=True)
