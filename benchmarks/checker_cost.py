@@ -216,8 +216,7 @@ def main(argv: list[str] | None = None) -> int:
     global REPEATS
     models = (PAPER, FAST, FASTRON)
     if args.quick:
-        for k, v in QUICK.items():
-            setattr(args, k, v)
+        vars(args).update(QUICK)
         models, REPEATS = QUICK_MODELS, 1
     started = time.perf_counter()
 

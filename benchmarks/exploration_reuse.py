@@ -171,8 +171,7 @@ def main(argv: list[str] | None = None) -> dict:
     args = ap.parse_args(argv)
     settings: dict = {}
     if args.quick:
-        for k, v in QUICK.items():
-            setattr(args, k, v)
+        vars(args).update(QUICK)
         settings = dict(QUICK_MODEL)
     set_ompl_log_level("error")
     started = time.perf_counter()

@@ -77,8 +77,7 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--out", type=Path, default=Path("results/groundtruth_kinematics"), help="output folder")
     args = ap.parse_args(argv)
     if args.quick:
-        for k, v in QUICK.items():
-            setattr(args, k, v)
+        vars(args).update(QUICK)
     started = time.perf_counter()
 
     scene = load_scene(args.scene)

@@ -91,8 +91,7 @@ def main(argv: list[str] | None = None) -> dict:
     args = ap.parse_args(argv)
     args.models = ({}, FASTRON)
     if args.quick:
-        for k, v in QUICK.items():
-            setattr(args, k, v)
+        vars(args).update(QUICK)
         args.models = QUICK_MODELS
     import time as _time
 

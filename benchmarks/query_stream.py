@@ -221,8 +221,7 @@ def main(argv: list[str] | None = None) -> dict:
     settings = dict(settings)
     args.train = default_train if args.train is None else args.train
     if args.quick:
-        for k, v in QUICK.items():
-            setattr(args, k, v)
+        vars(args).update(QUICK)
         settings = dict(QUICK_MODEL)
         args.stream = "random"  # the demo scene ships no stream
     if args.queries < 1 or args.train < 1 or not args.time > 0 or not args.lazyprm_time > 0:

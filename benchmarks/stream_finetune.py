@@ -44,7 +44,7 @@ from dcplan.planning.harvest import harvested_dataset
 from dcplan.scene import load_scene
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from query_stream import cell, stream_queries  # noqa: E402  (one place for the stream's queries and cells)
+from query_stream import STREAMS, cell, stream_queries  # noqa: E402  (one place for the stream's queries and cells)
 
 QUICK = {"scenes": "demo", "queries": 8, "time": 3.0, "train": 3000, "harvest_cap": 3000}
 QUICK_MODEL = {"L": 6, "width": 64, "epochs": 15, "patience": 0, "threads": 1}
@@ -158,15 +158,14 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--time", type=float, default=10.0, help="seconds per certified query")
     ap.add_argument("--train", type=int, default=30000, help="uniform training samples (paper setting)")
     ap.add_argument("--harvest-cap", type=int, default=30000, help="recorded states added to the training data, at most")
-    ap.add_argument("--stream", choices=("solvable", "random"), default="solvable", help="as in query_stream.py")
+    ap.add_argument("--stream", choices=tuple(STREAMS), default="solvable", help="as in query_stream.py")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--quick", action="store_true", help=f"a smoke run: {QUICK}, a small model {QUICK_MODEL}")
     ap.add_argument("--out", type=Path, default=Path("results/stream_finetune"))
     args = ap.parse_args(argv)
     settings: dict = {}
     if args.quick:
-        for k, v in QUICK.items():
-            setattr(args, k, v)
+        vars(args).update(QUICK)
         settings = dict(QUICK_MODEL)
         args.stream = "random"
     if args.queries < 2 or args.train < 1 or not args.time > 0 or args.harvest_cap < 1:
