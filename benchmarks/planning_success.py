@@ -183,20 +183,15 @@ def main(argv: list[str] | None = None) -> dict:
 
 
 def break_even_us(rows: list[dict], base: list[dict]) -> float:
-    """Ground-truth cost per check (us) above which ``rows`` beat ``base`` in mean total time.
-
-    Each side's time is (time outside ground truth) + c x (ground-truth checks), from the measured
-    means; inf when the strategy does not spend fewer checks, nan-free.
-    """
-    from dcplan.planbench import gt_checks_total
+    """Ground-truth cost per check (us) above which ``rows`` beat ``base`` in mean total time
+    (:func:`dcplan.planbench.ratio_cost` at ratio 1, from the measured means; inf when never)."""
+    from dcplan.planbench import gt_checks_total, ratio_cost
 
     a_x = float(np.mean([r["total_s"] - r["gt_s"] for r in rows]))
     a_g = float(np.mean([r["total_s"] - r["gt_s"] for r in base]))
     n_x = float(np.mean([gt_checks_total(r) for r in rows]))
     n_g = float(np.mean([gt_checks_total(r) for r in base]))
-    if n_x >= n_g:
-        return math.inf
-    return max(0.0, 1e6 * (a_x - a_g) / (n_g - n_x))
+    return 1e6 * ratio_cost(a_x, n_x, a_g, n_g, 1.0)
 
 
 def certified(args: argparse.Namespace) -> dict:

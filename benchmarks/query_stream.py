@@ -47,6 +47,7 @@ from dcplan.cache import cached_model
 from dcplan.models.deepcollide import NAMED_SETTINGS
 from dcplan.files import atomic_write_text
 from dcplan.groundtruth import GroundTruth
+from dcplan.planbench import ratio_cost
 from dcplan.planning import random_query, set_ompl_log_level, verify_path
 from dcplan.planning.certify import Certifier
 from dcplan.problems import load_problems
@@ -107,19 +108,6 @@ def run_scene(name: str, args: argparse.Namespace, model_settings: dict) -> tupl
     gt.close()
     fresh.close()
     return rows, prep
-
-
-def ratio_cost(a_r: float, n_r: float, a_g: float, n_g: float, ratio: float) -> float:
-    """The cost c (s) of one ground-truth check above which a_r + c n_r <= ratio (a_g + c n_g).
-
-    a_*: seconds per query outside ground truth; n_*: ground-truth checks per query (r: the
-    roadmap, g: ground-truth planning). 0 when already so at c = 0; inf when never.
-    """
-    lead = ratio * n_g - n_r
-    gap = a_r - ratio * a_g
-    if gap <= 0:
-        return 0.0 if lead >= 0 else math.inf
-    return gap / lead if lead > 0 else math.inf
 
 
 def stream_file(scene_name: str) -> Path:

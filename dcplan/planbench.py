@@ -273,6 +273,20 @@ def _one_run(scene, entry, exact_checker, preset, start, goal, time, seed, gt, r
 # --------------------------------------------------------------------------- outputs
 
 
+def ratio_cost(a_r: float, n_r: float, a_g: float, n_g: float, ratio: float) -> float:
+    """The cost c (s) of one ground-truth check above which a_r + c n_r <= ratio (a_g + c n_g).
+
+    a_*: seconds per query outside ground truth; n_*: ground-truth checks per query (r: the
+    learned strategy, g: ground-truth planning). 0 when already so at c = 0; inf when never.
+    ``ratio`` 1 gives the break-even cost.
+    """
+    lead = ratio * n_g - n_r
+    gap = a_r - ratio * a_g
+    if gap <= 0:
+        return 0.0 if lead >= 0 else math.inf
+    return gap / lead if lead > 0 else math.inf
+
+
 def gt_checks_total(row: dict[str, Any]) -> int:
     """Every ground-truth check a run spent (planning, loop, verification, repair, fallback)."""
     return int(sum(row.get(k, 0) or 0 for k in ("gt_checks_plan", "gt_checks_loop", "gt_checks_verify",
