@@ -111,6 +111,22 @@ def _clearance_of(name: str, prefix: str) -> float:
     return cm / 100
 
 
+def check_model_names(text: str) -> list[str]:
+    """The ``--models`` names of ``text`` (comma-separated); DcplanError naming --models for an unknown
+    name or a clearance that is not a non-negative number (checked before any work)."""
+    names = [m for m in text.split(",") if m]
+    if not names:
+        raise DcplanError(f"--models: expected one or more of {MODEL_NAMES}")
+    for name in names:
+        if name in ("paper", "fast", "fast-logistic", "fast-plus-logistic", "fastron"):
+            continue
+        prefix = next((p for p in ("fast-plus-logistic-c", "fast-logistic-c") if name.startswith(p)), None)
+        if prefix is None or not name.endswith("cm"):
+            raise DcplanError(f"--models: unknown model {name!r}; expected one of {MODEL_NAMES}")
+        _clearance_of(name, prefix)
+    return names
+
+
 def get_model(name: str, scene: Any, n: int, seed: int, quick: bool) -> Any:
     """The model ``name`` (see the module docstring) for ``scene``, cached."""
     small = {"epochs": 5} if quick else {}
@@ -381,6 +397,10 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--quick", action="store_true", help="dof-2arms-0, 2 problems, 2000 samples, 1 s: about a minute")
     ap.add_argument("--out", type=Path, default=Path("results/safety_curve"))
     args = ap.parse_args(argv)
+    try:
+        check_model_names(args.models)
+    except DcplanError as exc:
+        ap.error(str(exc))
     if args.quick:
         args.scenes, args.models, args.problems = "paper/dof-2arms-0", "fast-logistic", 2
         args.eps, args.thresholds, args.time = [0.2, 0.3], [0.0], 1.0

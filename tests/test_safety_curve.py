@@ -91,3 +91,14 @@ def test_a_clearance_model_name_without_a_number_is_refused_naming_models():
     for name in ("fast-plus-logistic-cXcm", "fast-logistic-c-1cm", "fast-plus-logistic-cnancm"):
         with pytest.raises(bench.DcplanError, match="--models"):
             bench.get_model(name, None, 10, 0, quick=True)
+
+
+def test_bad_model_names_exit_2_before_any_work(tmp_path, capsys):
+    bench = load_benchmark("safety_curve")
+    for models in ("fast-plus-logistic-cXcm", "fast-logistic-c-1cm", "svm", ","):
+        with pytest.raises(SystemExit) as exc:
+            bench.main(["--models", models, "--out", str(tmp_path / "out")])
+        assert exc.value.code == 2 and "--models" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
+    assert bench.check_model_names("paper,fast-plus-logistic-c2cm,fast-logistic-c0.5cm") == [
+        "paper", "fast-plus-logistic-c2cm", "fast-logistic-c0.5cm"]
