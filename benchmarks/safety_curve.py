@@ -22,15 +22,18 @@ samples with seed ``--seed``):
 - ``fast-plus-logistic`` and ``fast-plus-logistic-cCMcm``: the same with the recommended fast
   setting's data and schedule (``deepcollide-fast-plus``: 300,000 uniform samples whatever
   ``--train`` says, 12 epochs);
+- ``fast-plus-logistic-bB``: ``fast-plus-logistic`` trained with bias beta B (the collision term's
+  weight): beta's curve, the paper's own knob. These run the raw thresholds only, and the dominance
+  table compares them with the calibrated points of ``fast-plus-logistic``;
 - ``fastron``: Fastron FK, the authors' setting.
 
 Writes to ``--out``: ``runs.csv`` (every run), ``curve.csv`` / ``summary.json`` / ``summary.md``
 (the curve table per scene group, the calibration table, the best point per target, the
-dominance table: each raw-threshold point against the calibrated points of the same model that
-find at least as often, settings, elapsed seconds), ``found_valid.png`` (found % against valid %), ``calibration.png``.
+dominance table: each raw-threshold point, and each beta point, against the calibrated points of
+the same (beta 1) model that find at least as often, settings, elapsed seconds), ``found_valid.png`` (found % against valid %), ``calibration.png``.
 
     python benchmarks/safety_curve.py [--scenes paper/dof-2arms-0,...] [--models fast-logistic,...]
-        [--eps 0.02,0.05,0.1,0.2] [--thresholds 0] [--time 5] [--train 30000] [--out results/safety_curve]
+        [--eps 0.02,0.05,0.1,0.2] [--thresholds 0] [--time 5] [--train 30000] [--runs 1] [--out results/safety_curve]
     python benchmarks/safety_curve.py --quick   # one 14-DoF scene, 2 problems, tiny models: ~1 minute
 
 Targets (issue 12): 14 DoF raw-valid >= 50 % with found >= 70 %; 21 DoF raw-valid >= 25 % with
@@ -97,18 +100,35 @@ def _clearance_model(scene: Any, n: int, seed: int, settings: dict, clearance: f
     return model
 
 
-MODEL_NAMES = "paper, fast, fast-logistic, fast-logistic-cCMcm, fast-plus-logistic, fast-plus-logistic-cCMcm, fastron"
+MODEL_NAMES = ("paper, fast, fast-logistic, fast-logistic-cCMcm, fast-plus-logistic, fast-plus-logistic-cCMcm, "
+               "fast-plus-logistic-bB, fastron")
+BETA_PREFIX = "fast-plus-logistic-b"
+
+
+def _number_of(name: str, prefix: str, suffix: str, what: str, low: float, low_ok: bool) -> float:
+    """The number in ``<prefix>NUMBER<suffix>``; DcplanError naming --models when it is not one above ``low``."""
+    try:
+        v = float(name[len(prefix):len(name) - len(suffix)])
+    except ValueError:
+        raise DcplanError(f"--models: {name!r}: expected {prefix}{what}{suffix} with {what} a number") from None
+    if not (v >= low if low_ok else v > low) or not math.isfinite(v):
+        raise DcplanError(f"--models: {name!r}: {what} must be a finite number {'>=' if low_ok else '>'} {low:g}")
+    return v
+
+
+def _beta_of(name: str) -> float:
+    """Beta of a ``fast-plus-logistic-bB`` model name."""
+    return _number_of(name, BETA_PREFIX, "", "B", 0, low_ok=False)
+
+
+def base_model(name: str) -> str:
+    """The model whose calibrated points a point of ``name`` is compared with (beta's: beta 1's)."""
+    return "fast-plus-logistic" if name.startswith(BETA_PREFIX) else name
 
 
 def _clearance_of(name: str, prefix: str) -> float:
     """Metres of a ``<prefix>CMcm`` model name; DcplanError naming --models when CM is not a number."""
-    try:
-        cm = float(name[len(prefix):-2])
-    except ValueError:
-        raise DcplanError(f"--models: {name!r}: expected {prefix}CMcm with CM a number of centimetres") from None
-    if not 0 <= cm < float("inf"):
-        raise DcplanError(f"--models: {name!r}: the clearance must be a non-negative number of centimetres")
-    return cm / 100
+    return _number_of(name, prefix, "cm", "CM", 0, low_ok=True) / 100
 
 
 def check_model_names(text: str) -> list[str]:
@@ -119,6 +139,9 @@ def check_model_names(text: str) -> list[str]:
         raise DcplanError(f"--models: expected one or more of {MODEL_NAMES}")
     for name in names:
         if name in ("paper", "fast", "fast-logistic", "fast-plus-logistic", "fastron"):
+            continue
+        if name.startswith(BETA_PREFIX):
+            _beta_of(name)
             continue
         prefix = next((p for p in ("fast-plus-logistic-c", "fast-logistic-c") if name.startswith(p)), None)
         if prefix is None or not name.endswith("cm"):
@@ -135,6 +158,8 @@ def get_model(name: str, scene: Any, n: int, seed: int, quick: bool) -> Any:
         n = n if quick else PLUS_TRAIN
         if name == "fast-plus-logistic":
             return cached_model(scene, "deepcollide", n, seed, settings)[0]
+        if name.startswith(BETA_PREFIX):
+            return cached_model(scene, "deepcollide", n, seed, {**settings, "beta": _beta_of(name)})[0]
         if name.startswith("fast-plus-logistic-c") and name.endswith("cm"):
             return _clearance_model(scene, n, seed, settings, _clearance_of(name, "fast-plus-logistic-c"))
     if name == "paper":
@@ -220,15 +245,16 @@ def dominance(table: list[dict]) -> list[dict]:
     """Per (group, model) and raw-threshold point: does a calibrated point match it?
 
     For each raw point (``thr ...``: found f, valid v), the calibrated points (``eps ...``) of the
-    same model and group with found >= f; the raw point is dominated when one of them has valid >= v.
+    same group and of the model's :func:`base_model` (itself; beta 1's for a beta model) with
+    found >= f; the raw point is dominated when one of them has valid >= v.
     Only :func:`complete` points take part.
     ``best_calibrated`` is None when no calibrated point finds as often (the curve does not reach it).
     """
     out = []
     for g, m in dict.fromkeys((t["group"], t["model"]) for t in table):
-        pts = complete([t for t in table if (t["group"], t["model"]) == (g, m)])
-        cal = [t for t in pts if t["knob"].startswith("eps")]
-        for r in (t for t in pts if t["knob"].startswith("thr")):
+        pts = complete([t for t in table if t["group"] == g])
+        cal = [t for t in pts if t["model"] == base_model(m) and t["knob"].startswith("eps")]
+        for r in (t for t in pts if t["model"] == m and t["knob"].startswith("thr")):
             reach = [c for c in cal if c["found_pct"] >= r["found_pct"]]
             best = max(reach, key=lambda c: (c["valid_pct"], c["found_pct"])) if reach else None
             out.append({"group": g, "model": m, "raw": r["knob"], "raw_found_pct": r["found_pct"],
@@ -307,7 +333,7 @@ def write_outputs(out: Path, args: argparse.Namespace, rows: list[dict], table: 
     best = best_points(table) if table else {}
     meta = {"scenes": args.scenes, "models": args.models, "eps": args.eps, "thresholds": args.thresholds,
             "trust_endpoints": args.trust_endpoints, "time_s": args.time, "train": args.train, "seed": args.seed,
-            "problems_per_scene": args.problems, "calibration_samples": args.calibration, "test_samples": args.test,
+            "problems_per_scene": args.problems, "runs_per_problem": args.runs, "calibration_samples": args.calibration, "test_samples": args.test,
             "segment_fraction": args.segment_fraction, "recheck": args.recheck, "preset": "RRTConnect", "quick": args.quick,
             "machine": f"{platform.machine()}, {platform.processor()}", "elapsed_s": elapsed}
     dom = dominance(table)
@@ -319,7 +345,7 @@ def write_outputs(out: Path, args: argparse.Namespace, rows: list[dict], table: 
         "",
         f"RRTConnect, {args.time:g} s per run (stop at the first solution), no ground truth at plan time and no "
         f"repair; every found path verified densely with ground truth (a quarter of the planning resolution). "
-        f"Test problems: {args.problems or 'all'} per scene of {args.scenes}. Models trained on {args.train} uniform "
+        f"Test problems: {args.problems or 'all'} per scene of {args.scenes}, {args.runs} run(s) (seeds) per problem. Models trained on {args.train} uniform "
         f"samples (seed {args.seed}); calibrated on {args.calibration} fresh uniform samples (seed +{CAL_SEED_OFFSET}, "
         f"exact labels); calibration checked on {args.test} more (seed +{TEST_SEED_OFFSET}). Knobs: `thr T` = raw "
         f"threshold T, `eps E` = the calibrated threshold for P(collides | says free) <= E"
@@ -345,8 +371,8 @@ def write_outputs(out: Path, args: argparse.Namespace, rows: list[dict], table: 
                      f"(found {top['found_pct']:.0f} %, valid {top['valid_pct']:.0f} %)")
     if dom:
         lines += ["", "## Calibrated knob against the raw threshold (same model and group)", "",
-                  "A raw point is dominated when a calibrated point of the same model finds at least as often "
-                  "with at least as many valid paths.", "",
+                  "A raw point is dominated when a calibrated point of the same model (for a beta model: of "
+                  "fast-plus-logistic, beta 1) finds at least as often with at least as many valid paths.", "",
                   "| group | model | raw knob | found % | valid % | best calibrated at >= that found % | found % "
                   "| valid % | dominated |", "|---|---|---|---:|---:|---|---:|---:|---|"]
         for d in dom:
@@ -389,6 +415,7 @@ def main(argv: list[str] | None = None) -> dict:
                     help="motion-check resolution (RRTConnect's longest_valid_segment_fraction; default the preset's)")
     ap.add_argument("--time", type=float, default=5.0, help="planning time limit per run, seconds")
     ap.add_argument("--problems", type=int, default=0, help="first K test problems per scene (0: all)")
+    ap.add_argument("--runs", type=int, default=1, help="runs (planner seeds) per problem and knob")
     ap.add_argument("--train", type=int, default=30000, help="uniform training samples per model")
     ap.add_argument("--calibration", type=int, default=5000, help="fresh labelled samples to calibrate on")
     ap.add_argument("--test", type=int, default=5000, help="held-out samples to check the calibration on")
@@ -401,6 +428,8 @@ def main(argv: list[str] | None = None) -> dict:
         check_model_names(args.models)
     except DcplanError as exc:
         ap.error(str(exc))
+    if args.runs < 1:
+        ap.error(f"--runs: expected a whole number >= 1, got {args.runs}")
     if args.quick:
         args.scenes, args.models, args.problems = "paper/dof-2arms-0", "fast-logistic", 2
         args.eps, args.thresholds, args.time = [0.2, 0.3], [0.0], 1.0
@@ -438,7 +467,7 @@ def main(argv: list[str] | None = None) -> dict:
             entries = []
             for t in args.thresholds:
                 entries.append(CheckerEntry(f"thr {t:g}", model, t))
-            for eps in args.eps:
+            for eps in [] if mname.startswith(BETA_PREFIX) else args.eps:  # beta is a knob of its own
                 try:
                     entries.append(CheckerEntry(f"eps {eps:g}", model, model.threshold_for(eps), max_false_free=eps))
                 except DcplanError as exc:
@@ -449,8 +478,8 @@ def main(argv: list[str] | None = None) -> dict:
                 entries = trusting if args.trust_only else entries + trusting
             if args.recheck:
                 entries = [replace(e, name=f"{e.name} +recheck{args.recheck:g}", recheck=args.recheck) for e in entries]
-            got = run_plan_benchmark(scene, ps, entries, [preset], time=args.time, seed=args.seed, repair=False,
-                                     progress=False)
+            got = run_plan_benchmark(scene, ps, entries, [preset], runs=args.runs, time=args.time, seed=args.seed,
+                                     repair=False, progress=False)
             for r in got:
                 r.update(scene=name, model=mname, knob=r["checker"])
             rows += got

@@ -19,7 +19,7 @@ from benchmark_module import load_benchmark
 def test_quick_run_outputs_are_consistent(tmp_path, monkeypatch):
     monkeypatch.setenv("DCPLAN_CACHE", str(tmp_path / "cache"))
     out = tmp_path / "out"
-    summary = load_benchmark("safety_curve").main(["--quick", "--out", str(out)])
+    summary = load_benchmark("safety_curve").main(["--quick", "--runs", "2", "--out", str(out)])
     for name in ("runs.csv", "curve.csv", "summary.json", "summary.md", "found_valid.png", "calibration.png"):
         assert (out / name).stat().st_size > 0, name
     assert json.loads((out / "summary.json").read_text())["meta"]["quick"] is True
@@ -27,7 +27,8 @@ def test_quick_run_outputs_are_consistent(tmp_path, monkeypatch):
     table = summary["curve"]
     assert table and sum(t["runs"] for t in table) == len(runs)
     for t in table:
-        assert t["runs"] == 2  # 2 problems x 1 run per knob
+        assert t["runs"] == 4  # 2 problems x 2 runs per knob
+        assert len({(r["problem"], r["seed"]) for r in runs if r["knob"] == t["knob"]}) == 4  # seeds differ
         assert t["valid_pct"] <= t["found_pct"] <= 100 - t["refused_pct"] + 1e-9
         mine = [r for r in runs if r["knob"] == t["knob"]]
         assert 100 * np.mean([r["gt_valid"] == "True" for r in mine]) == pytest.approx(t["valid_pct"])
@@ -76,6 +77,23 @@ def test_dominance_compares_each_raw_point_with_calibrated_points_that_find_as_o
     assert not dom["other", "thr 0"]["dominated"]  # finds more often but fewer valid paths
 
 
+def test_beta_points_are_compared_with_the_beta_1_models_calibrated_points():
+    bench = load_benchmark("safety_curve")
+
+    def pt(model, knob, found, valid):
+        return {"group": "g", "model": model, "knob": knob, "runs": 90, "found_pct": found, "valid_pct": valid}
+
+    base = "fast-plus-logistic"
+    table = [pt(base, "eps 0.01 +trust0.3", 80, 60), pt(base, "eps 0.05 +trust0.3", 95, 20),
+             pt("fast-plus-logistic-b5", "thr 0 +trust0.3", 78, 55), pt("fast-plus-logistic-b2", "thr 0 +trust0.3", 90, 30),
+             pt("fast-plus-logistic-c2cm", "eps 0.01 +trust0.3", 99, 99)]  # another model's point: never used
+    dom = {d["model"]: d for d in bench.dominance(table)}
+    assert set(dom) == {"fast-plus-logistic-b5", "fast-plus-logistic-b2"}
+    assert dom["fast-plus-logistic-b5"]["dominated"] and dom["fast-plus-logistic-b5"]["best_calibrated"].startswith("eps 0.01")
+    assert not dom["fast-plus-logistic-b2"]["dominated"]  # only eps 0.05 finds 90 %, with 20 % valid
+    assert bench.base_model("fast-plus-logistic-b5") == base and bench.base_model("fast-logistic") == "fast-logistic"
+
+
 def test_points_that_skipped_a_scene_are_not_compared():
     bench = load_benchmark("safety_curve")
     table = [{"group": "g", "model": "m", "knob": "thr 0", "runs": 30, "found_pct": 80, "valid_pct": 30},
@@ -95,10 +113,15 @@ def test_a_clearance_model_name_without_a_number_is_refused_naming_models():
 
 def test_bad_model_names_exit_2_before_any_work(tmp_path, capsys):
     bench = load_benchmark("safety_curve")
-    for models in ("fast-plus-logistic-cXcm", "fast-logistic-c-1cm", "svm", ","):
+    for models in ("fast-plus-logistic-cXcm", "fast-logistic-c-1cm", "svm", ",", "fast-plus-logistic-b0",
+                   "fast-plus-logistic-bnan", "fast-plus-logistic-b"):
         with pytest.raises(SystemExit) as exc:
             bench.main(["--models", models, "--out", str(tmp_path / "out")])
         assert exc.value.code == 2 and "--models" in capsys.readouterr().err
     assert not (tmp_path / "out").exists()
-    assert bench.check_model_names("paper,fast-plus-logistic-c2cm,fast-logistic-c0.5cm") == [
-        "paper", "fast-plus-logistic-c2cm", "fast-logistic-c0.5cm"]
+    with pytest.raises(SystemExit) as exc:
+        bench.main(["--runs", "0", "--out", str(tmp_path / "out")])
+    assert exc.value.code == 2 and "--runs" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
+    assert bench.check_model_names("paper,fast-plus-logistic-c2cm,fast-logistic-c0.5cm,fast-plus-logistic-b5") == [
+        "paper", "fast-plus-logistic-c2cm", "fast-logistic-c0.5cm", "fast-plus-logistic-b5"]
