@@ -244,6 +244,25 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
+def _add_safety_flags(parser: argparse.ArgumentParser, many: bool) -> None:
+    """The safety knob's flags (``--max-false-free``, ``--recheck``, ``--trust-endpoints``) of ``plan``
+    (``many`` False: one EPS) and ``bench plan`` (``many`` True: a list of EPS, one entry each)."""
+    if many:
+        parser.add_argument("--max-false-free", type=_probability_list, default=None, metavar="EPS,EPS,...",
+                            help="the safety knob: one entry per EPS, each learned checker at the threshold its "
+                                 "calibration gives for P(collides | says free) <= EPS")
+    else:
+        parser.add_argument("--max-false-free", type=_probability, default=None, metavar="EPS",
+                            help="the safety knob: the threshold from the model's calibration at which a state the "
+                                 "model calls free collides with probability <= EPS on held-out data (e.g. 0.05)")
+    parser.add_argument("--recheck", type=_factor, default=None, metavar="FACTOR",
+                        help="re-check each found path with the learned checker at the planning resolution / FACTOR "
+                             "(one batched call) and plan again, within --time, while it fails")
+    parser.add_argument("--trust-endpoints", type=_radians, default=None, metavar="RADIUS",
+                        help="states within RADIUS rad of the start or goal (of each problem) are taken as free "
+                             "although the learned checker calls them colliding (the user's word, at the user's risk)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="dcplan", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -744,15 +763,7 @@ def _register_plan(sub: argparse._SubParsersAction) -> None:
                     help="stop at the first solution (optimising planners otherwise use all of --time)")
     pl.add_argument("--threshold", type=_finite, default=None,
                     help="decision threshold of a learned checker (for experts; see --max-false-free)")
-    pl.add_argument("--max-false-free", type=_probability, default=None, metavar="EPS",
-                    help="the safety knob: the threshold from the model's calibration at which a state the model "
-                         "calls free collides with probability <= EPS on held-out data (e.g. 0.05)")
-    pl.add_argument("--recheck", type=_factor, default=None, metavar="FACTOR",
-                    help="re-check a found path with the learned checker at the planning resolution / FACTOR (one "
-                         "batched call) and plan again, within --time, while it fails")
-    pl.add_argument("--trust-endpoints", type=_radians, default=None, metavar="RADIUS",
-                    help="states within RADIUS rad of the start or goal are taken as free although the learned "
-                         "checker calls them colliding (the user's word, at the user's risk)")
+    _add_safety_flags(pl, many=False)
     pl.add_argument("--motion-batches", type=_stages_arg, default=None, metavar="doubling|one|K,K,...",
                     help="how a learned checker gets an edge's states, in OMPL's order, stopping at the first "
                          "batch with a collision: leading batch sizes then the rest (default 1,1,1,1,1,1,1,1), "
@@ -1061,14 +1072,7 @@ def _register_bench(sub: argparse._SubParsersAction) -> None:
                          "resolution; the default) or exact (the whole path certified; repair targets it)")
     bp.add_argument("--thresholds", type=_float_list, default=None,
                     help="decision thresholds to sweep for learned checkers (the safety knob), e.g. -0.5,0,0.5")
-    bp.add_argument("--max-false-free", type=_probability_list, default=None, metavar="EPS,EPS,...",
-                    help="the safety knob: one entry per EPS, each learned checker at the threshold its calibration "
-                         "gives for P(collides | says free) <= EPS")
-    bp.add_argument("--recheck", type=_factor, default=None, metavar="FACTOR",
-                    help="learned checkers re-check each found path at the planning resolution / FACTOR, replanning "
-                         "while it fails")
-    bp.add_argument("--trust-endpoints", type=_radians, default=None, metavar="RADIUS",
-                    help="learned checkers take states within RADIUS rad of each problem's start or goal as free")
+    _add_safety_flags(bp, many=True)
     bp.add_argument("--certify", type=_strategies_arg, default=None, metavar="S,S,...",
                     help="certified queries with these strategies instead of plan + verify + repair: "
                          "groundtruth and lazyprm run for the groundtruth checker, roadmap and repair for models")
