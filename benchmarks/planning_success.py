@@ -12,6 +12,7 @@ combined ``summary.md`` / ``summary.json`` to ``--out``.
     python benchmarks/planning_success.py [--scenes paper/pareto-0,paper/pareto-1,paper/pareto-2]
         [--presets RRTConnect,RRT,PRM] [--runs 1] [--time 10] [--train 30000]
         [--thresholds -0.5,0,0.5,1] [--quick] [--out results/planning_success]
+    python benchmarks/planning_success.py --certify groundtruth,roadmap [--model deepcollide-fast-plus] [--runs 3]
 
 ``--quick`` is a smoke run (a minute at most; what CI runs): one 2-arm scene, 2 problems, RRTConnect,
 tiny models (``QUICK``, ``QUICK_MODELS``); its numbers say little. Settings differ from
@@ -37,6 +38,7 @@ import numpy as np
 from dcplan.cache import cached_model
 from dcplan.files import atomic_write_text
 from dcplan.groundtruth import GroundTruth
+from dcplan.models.deepcollide import NAMED_SETTINGS
 from dcplan.planbench import CheckerEntry, run_plan_benchmark
 from dcplan.problems import load_problems
 from dcplan.scene import load_scene
@@ -79,7 +81,10 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--presets", default="RRTConnect,RRT,PRM")
     ap.add_argument("--runs", type=int, default=1, help="runs per problem")
     ap.add_argument("--time", type=float, default=10.0, help="planning time limit per run, seconds")
-    ap.add_argument("--train", type=int, default=30000, help="uniform training samples per model")
+    ap.add_argument("--train", type=int, default=None,
+                    help="uniform training samples per model (default 30000; with --model its setting's size)")
+    ap.add_argument("--model", default="deepcollide", choices=sorted(NAMED_SETTINGS),
+                    help="with --certify: the learned prior's DeepCollide setting (default the paper's)")
     ap.add_argument("--thresholds", default="-0.5,0,0.5,1", help="DeepCollide thresholds for the safety knob")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--certify", default=None, metavar="S,S,...",
@@ -89,7 +94,13 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--quick", action="store_true", help=f"a smoke run: {QUICK}, small models {QUICK_MODELS}")
     ap.add_argument("--out", type=Path, default=Path("results/planning_success"))
     args = ap.parse_args(argv)
-    args.models = ({}, FASTRON)
+    named, named_train = NAMED_SETTINGS[args.model]
+    if args.model != "deepcollide" and not args.certify:
+        ap.error("--model applies to --certify runs (the plain runs compare the paper setting and Fastron FK)")
+    args.train = named_train if args.train is None else args.train
+    if args.train < 1:
+        ap.error(f"--train: expected a whole number >= 1, got {args.train}")
+    args.models = (dict(named), FASTRON)
     if args.quick:
         vars(args).update(QUICK)
         args.models = QUICK_MODELS
@@ -235,7 +246,7 @@ def certified(args: argparse.Namespace) -> dict:
     lines = ["# Certified single queries: strategies vs ground-truth planning", "",
              f"Scenes {args.scenes}, {args.problems or 10} test problems each, {args.runs} run(s), RRTConnect, {args.time} s per query "
              f"(learned strategies: half, then a ground-truth fallback); each query from an empty roadmap. DeepCollide "
-             f"{args.models[0] or 'paper setting'} on {args.train} uniform samples. Machine {platform.machine()} {platform.processor()}; "
+             f"{args.model} {args.models[0] or '(paper setting)'} on {args.train} uniform samples. Machine {platform.machine()} {platform.processor()}; "
              f"{_time.perf_counter() - t0:.0f} s.", "",
              "| strategy | runs | success % | learned % | median total s | vs GT | median GT checks | median length rad "
              "| endpoint refusals | break-even GT us/check |", "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
@@ -250,7 +261,9 @@ def certified(args: argparse.Namespace) -> dict:
     text = "\n".join(lines) + "\n"
     args.out.mkdir(parents=True, exist_ok=True)
     atomic_write_text(args.out / "certified.md", text)
-    atomic_write_text(args.out / "certified.json", json.dumps({"summary": summary}, indent=1))
+    atomic_write_text(args.out / "certified.json", json.dumps({"summary": summary, "settings": {
+        "scenes": args.scenes, "model": args.model, "model_settings": args.models[0], "train": args.train,
+        "runs": args.runs, "time": args.time, "problems": args.problems, "quick": args.quick}}, indent=1))
     print(text)
     return {"summary": summary}
 
