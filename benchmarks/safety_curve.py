@@ -22,19 +22,24 @@ samples with seed ``--seed``):
 - ``fast-plus-logistic`` and ``fast-plus-logistic-cCMcm``: the same with the recommended fast
   setting's data and schedule (``deepcollide-fast-plus``: 300,000 uniform samples whatever
   ``--train`` says, 12 epochs);
-- ``fast-plus-logistic-bB``: ``fast-plus-logistic`` trained with bias beta B (the collision term's
-  weight): beta's curve, the paper's own knob. These run the raw thresholds only, and the dominance
-  table compares them with the calibrated points of ``fast-plus-logistic``;
+- the old knobs, on the same network and data (baselines for the dominance table, compared with
+  the calibrated points of ``fast-plus-logistic``): ``fast-plus`` (the recommended fast setting as
+  it ships, the paper's L1 loss) at the raw thresholds ``--baseline-thresholds`` (default
+  -0.5, 0, 0.5, 1, the issue's sweep), and ``fast-plus-bB``, the same trained with the paper's bias
+  beta B (the collision term's weight) at threshold 0: beta's curve. (With the logistic loss a beta
+  only shifts the score, so a logistic model's beta or raw threshold is the calibrated knob's own
+  curve sampled elsewhere; the table lists those comparisons too.)
 - ``fastron``: Fastron FK, the authors' setting.
 
 Writes to ``--out``: ``runs.csv`` (every run), ``curve.csv`` / ``summary.json`` / ``summary.md``
 (the curve table per scene group, the calibration table, the best point per target, the
-dominance table: each raw-threshold point, and each beta point, against the calibrated points of
-the same (beta 1) model that find at least as often, settings, elapsed seconds), ``found_valid.png`` (found % against valid %), ``calibration.png``.
+dominance table: each raw-threshold point, and each baseline point, against the calibrated points
+of the same model, for a baseline of ``fast-plus-logistic``, that find at least as often, settings,
+elapsed seconds), ``found_valid.png`` (found % against valid %), ``calibration.png``.
 
     python benchmarks/safety_curve.py [--scenes paper/dof-2arms-0,...] [--models fast-logistic,...]
         [--eps 0.02,0.05,0.1,0.2] [--thresholds 0] [--time 5] [--train 30000] [--runs 1] [--out results/safety_curve]
-    python benchmarks/safety_curve.py --quick   # one 14-DoF scene, 2 problems, tiny models: ~1 minute
+    python benchmarks/safety_curve.py --quick   # one 14-DoF scene, 2 problems, two tiny models: ~1 minute
 
 Targets (issue 12): 14 DoF raw-valid >= 50 % with found >= 70 %; 21 DoF raw-valid >= 25 % with
 found >= 50 %; the calibrated curve at least as good as the raw threshold's at equal found %;
@@ -101,8 +106,10 @@ def _clearance_model(scene: Any, n: int, seed: int, settings: dict, clearance: f
 
 
 MODEL_NAMES = ("paper, fast, fast-logistic, fast-logistic-cCMcm, fast-plus-logistic, fast-plus-logistic-cCMcm, "
-               "fast-plus-logistic-bB, fastron")
-BETA_PREFIX = "fast-plus-logistic-b"
+               "fast-plus, fast-plus-bB, fastron")
+BETA_PREFIX = "fast-plus-b"
+#: The recommended calibrated model: the baselines' points are compared with its calibrated points.
+RECOMMENDED = "fast-plus-logistic"
 
 
 def _number_of(name: str, prefix: str, suffix: str, what: str, low: float, low_ok: bool) -> float:
@@ -121,9 +128,14 @@ def _beta_of(name: str) -> float:
     return _number_of(name, BETA_PREFIX, "", "B", 0, low_ok=False)
 
 
+def is_baseline(name: str) -> bool:
+    """An old knob's model (``fast-plus``, ``fast-plus-bB``): raw thresholds only, no calibrated points."""
+    return name == "fast-plus" or name.startswith(BETA_PREFIX)
+
+
 def base_model(name: str) -> str:
-    """The model whose calibrated points a point of ``name`` is compared with (beta's: beta 1's)."""
-    return "fast-plus-logistic" if name.startswith(BETA_PREFIX) else name
+    """The model whose calibrated points a point of ``name`` is compared with (a baseline's: :data:`RECOMMENDED`)."""
+    return RECOMMENDED if is_baseline(name) else name
 
 
 def _clearance_of(name: str, prefix: str) -> float:
@@ -138,7 +150,7 @@ def check_model_names(text: str) -> list[str]:
     if not names:
         raise DcplanError(f"--models: expected one or more of {MODEL_NAMES}")
     for name in names:
-        if name in ("paper", "fast", "fast-logistic", "fast-plus-logistic", "fastron"):
+        if name in ("paper", "fast", "fast-logistic", "fast-plus-logistic", "fast-plus", "fastron"):
             continue
         if name.startswith(BETA_PREFIX):
             _beta_of(name)
@@ -158,10 +170,11 @@ def get_model(name: str, scene: Any, n: int, seed: int, quick: bool) -> Any:
         n = n if quick else PLUS_TRAIN
         if name == "fast-plus-logistic":
             return cached_model(scene, "deepcollide", n, seed, settings)[0]
-        if name.startswith(BETA_PREFIX):
-            return cached_model(scene, "deepcollide", n, seed, {**settings, "beta": _beta_of(name)})[0]
         if name.startswith("fast-plus-logistic-c") and name.endswith("cm"):
             return _clearance_model(scene, n, seed, settings, _clearance_of(name, "fast-plus-logistic-c"))
+    if is_baseline(name):  # the paper's L1 loss, as deepcollide-fast-plus ships
+        settings = {**FAST_PLUS_SETTING, **small, **({} if name == "fast-plus" else {"beta": _beta_of(name)})}
+        return cached_model(scene, "deepcollide", n if quick else PLUS_TRAIN, seed, settings)[0]
     if name == "paper":
         legacy = _legacy_paper_model(scene, n, seed)
         return load_model(legacy, scene) if legacy.exists() else cached_model(scene, "deepcollide", n, seed, small)[0]
@@ -331,7 +344,7 @@ def write_outputs(out: Path, args: argparse.Namespace, rows: list[dict], table: 
     w.writerows(table)
     atomic_write_text(out / "curve.csv", buf.getvalue())
     best = best_points(table) if table else {}
-    meta = {"scenes": args.scenes, "models": args.models, "eps": args.eps, "thresholds": args.thresholds,
+    meta = {"scenes": args.scenes, "models": args.models, "eps": args.eps, "thresholds": args.thresholds, "baseline_thresholds": args.baseline_thresholds,
             "trust_endpoints": args.trust_endpoints, "time_s": args.time, "train": args.train, "seed": args.seed,
             "problems_per_scene": args.problems, "runs_per_problem": args.runs, "calibration_samples": args.calibration, "test_samples": args.test,
             "segment_fraction": args.segment_fraction, "recheck": args.recheck, "preset": "RRTConnect", "quick": args.quick,
@@ -371,8 +384,9 @@ def write_outputs(out: Path, args: argparse.Namespace, rows: list[dict], table: 
                      f"(found {top['found_pct']:.0f} %, valid {top['valid_pct']:.0f} %)")
     if dom:
         lines += ["", "## Calibrated knob against the raw threshold (same model and group)", "",
-                  "A raw point is dominated when a calibrated point of the same model (for a beta model: of "
-                  "fast-plus-logistic, beta 1) finds at least as often with at least as many valid paths.", "",
+                  "A raw point is dominated when a calibrated point of the same model (for a baseline, "
+                  f"fast-plus and fast-plus-bB: of {RECOMMENDED}) finds at least as often with at least as many "
+                  "valid paths.", "",
                   "| group | model | raw knob | found % | valid % | best calibrated at >= that found % | found % "
                   "| valid % | dominated |", "|---|---|---|---:|---:|---|---:|---:|---|"]
         for d in dom:
@@ -405,6 +419,8 @@ def main(argv: list[str] | None = None) -> dict:
                     help=f"comma-separated: {MODEL_NAMES}")
     ap.add_argument("--eps", type=_floats, default=[0.02, 0.05, 0.1, 0.2], help="calibrated knob values")
     ap.add_argument("--thresholds", type=_floats, default=[0.0], help="raw thresholds (the old knob)")
+    ap.add_argument("--baseline-thresholds", type=_floats, default=[-0.5, 0.0, 0.5, 1.0],
+                    help="raw thresholds of the fast-plus baseline (fast-plus-bB models run threshold 0)")
     ap.add_argument("--trust-endpoints", type=float, default=None, metavar="RAD",
                     help="also run every knob with states within RAD of an endpoint taken as free")
     ap.add_argument("--trust-only", action="store_true", help="with --trust-endpoints: only the trusting runs")
@@ -431,7 +447,7 @@ def main(argv: list[str] | None = None) -> dict:
     if args.runs < 1:
         ap.error(f"--runs: expected a whole number >= 1, got {args.runs}")
     if args.quick:
-        args.scenes, args.models, args.problems = "paper/dof-2arms-0", "fast-logistic", 2
+        args.scenes, args.models, args.problems = "paper/dof-2arms-0", "fast-logistic,fast-plus-b2", 2
         args.eps, args.thresholds, args.time = [0.2, 0.3], [0.0], 1.0
         args.trust_endpoints, args.recheck = args.trust_endpoints or 0.2, args.recheck or 4.0
         args.train, args.calibration, args.test = 2000, 800, 800
@@ -465,9 +481,10 @@ def main(argv: list[str] | None = None) -> dict:
             if args.calibration_only:
                 continue
             entries = []
-            for t in args.thresholds:
+            raw = args.baseline_thresholds if mname == "fast-plus" else [0.0] if is_baseline(mname) else args.thresholds
+            for t in raw:
                 entries.append(CheckerEntry(f"thr {t:g}", model, t))
-            for eps in [] if mname.startswith(BETA_PREFIX) else args.eps:  # beta is a knob of its own
+            for eps in [] if is_baseline(mname) else args.eps:  # the old knobs run uncalibrated
                 try:
                     entries.append(CheckerEntry(f"eps {eps:g}", model, model.threshold_for(eps), max_false_free=eps))
                 except DcplanError as exc:
