@@ -20,13 +20,13 @@ samples with seed ``--seed``):
 - ``fast-logistic-cCMcm``: the same trained on labels with a clearance of CM centimetres
   (``dcplan data --clearance``);
 - ``fast-plus-logistic`` and ``fast-plus-logistic-cCMcm``: the same with the recommended fast
-  setting's data and schedule (``deepcollide-fast-plus``: 300,000 uniform samples whatever
+  setting (``deepcollide-fast-plus``, which has the logistic loss: 300,000 uniform samples whatever
   ``--train`` says, 12 epochs);
 - the old knobs, on the same network and data (baselines for the dominance table, compared with
-  the calibrated points of ``fast-plus-logistic``): ``fast-plus`` (the recommended fast setting as
-  it ships, the paper's L1 loss) at the raw thresholds ``--baseline-thresholds`` (default
-  -0.5, 0, 0.5, 1, the issue's sweep), and ``fast-plus-bB``, the same trained with the paper's bias
-  beta B (the collision term's weight) at threshold 0: beta's curve. (With the logistic loss a beta
+  the calibrated points of ``fast-plus-logistic``): ``fast-plus-l1`` (the recommended fast setting
+  with the paper's L1 loss) at the raw thresholds ``--baseline-thresholds`` (default -0.5, 0, 0.5,
+  1, the issue's sweep), and ``fast-plus-l1-bB``, the same trained with the paper's bias beta B
+  (the collision term's weight) at threshold 0: beta's curve. (With the logistic loss a beta
   only shifts the score, so a logistic model's beta or raw threshold is the calibrated knob's own
   curve sampled elsewhere; the table lists those comparisons too.)
 - ``fastron``: Fastron FK, the authors' setting.
@@ -106,8 +106,8 @@ def _clearance_model(scene: Any, n: int, seed: int, settings: dict, clearance: f
 
 
 MODEL_NAMES = ("paper, fast, fast-logistic, fast-logistic-cCMcm, fast-plus-logistic, fast-plus-logistic-cCMcm, "
-               "fast-plus, fast-plus-bB, fastron")
-BETA_PREFIX = "fast-plus-b"
+               "fast-plus-l1, fast-plus-l1-bB, fastron")
+BETA_PREFIX = "fast-plus-l1-b"
 #: The recommended calibrated model: the baselines' points are compared with its calibrated points.
 RECOMMENDED = "fast-plus-logistic"
 
@@ -129,8 +129,8 @@ def _beta_of(name: str) -> float:
 
 
 def is_baseline(name: str) -> bool:
-    """An old knob's model (``fast-plus``, ``fast-plus-bB``): raw thresholds only, no calibrated points."""
-    return name == "fast-plus" or name.startswith(BETA_PREFIX)
+    """An old knob's model (``fast-plus-l1``, ``fast-plus-l1-bB``): raw thresholds only, no calibrated points."""
+    return name == "fast-plus-l1" or name.startswith(BETA_PREFIX)
 
 
 def base_model(name: str) -> str:
@@ -150,7 +150,7 @@ def check_model_names(text: str) -> list[str]:
     if not names:
         raise DcplanError(f"--models: expected one or more of {MODEL_NAMES}")
     for name in names:
-        if name in ("paper", "fast", "fast-logistic", "fast-plus-logistic", "fast-plus", "fastron"):
+        if name in ("paper", "fast", "fast-logistic", "fast-plus-logistic", "fast-plus-l1", "fastron"):
             continue
         if name.startswith(BETA_PREFIX):
             _beta_of(name)
@@ -166,14 +166,15 @@ def get_model(name: str, scene: Any, n: int, seed: int, quick: bool) -> Any:
     """The model ``name`` (see the module docstring) for ``scene``, cached."""
     small = {"epochs": 5} if quick else {}
     if name.startswith("fast-plus-logistic"):
-        settings = {**FAST_PLUS_SETTING, "loss": "logistic", **small}
+        settings = {**FAST_PLUS_SETTING, "loss": "logistic", **small}  # the logistic loss is fast-plus's own
         n = n if quick else PLUS_TRAIN
         if name == "fast-plus-logistic":
             return cached_model(scene, "deepcollide", n, seed, settings)[0]
         if name.startswith("fast-plus-logistic-c") and name.endswith("cm"):
             return _clearance_model(scene, n, seed, settings, _clearance_of(name, "fast-plus-logistic-c"))
-    if is_baseline(name):  # the paper's L1 loss, as deepcollide-fast-plus ships
-        settings = {**FAST_PLUS_SETTING, **small, **({} if name == "fast-plus" else {"beta": _beta_of(name)})}
+    if is_baseline(name):  # the paper's L1 loss
+        settings = {**FAST_PLUS_SETTING, "loss": "l1", **small,
+                    **({} if name == "fast-plus-l1" else {"beta": _beta_of(name)})}
         return cached_model(scene, "deepcollide", n if quick else PLUS_TRAIN, seed, settings)[0]
     if name == "paper":
         legacy = _legacy_paper_model(scene, n, seed)
@@ -385,7 +386,7 @@ def write_outputs(out: Path, args: argparse.Namespace, rows: list[dict], table: 
     if dom:
         lines += ["", "## Calibrated knob against the raw threshold (same model and group)", "",
                   "A raw point is dominated when a calibrated point of the same model (for a baseline, "
-                  f"fast-plus and fast-plus-bB: of {RECOMMENDED}) finds at least as often with at least as many "
+                  f"fast-plus-l1 and fast-plus-l1-bB: of {RECOMMENDED}) finds at least as often with at least as many "
                   "valid paths.", "",
                   "| group | model | raw knob | found % | valid % | best calibrated at >= that found % | found % "
                   "| valid % | dominated |", "|---|---|---|---:|---:|---|---:|---:|---|"]
@@ -420,7 +421,7 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--eps", type=_floats, default=[0.02, 0.05, 0.1, 0.2], help="calibrated knob values")
     ap.add_argument("--thresholds", type=_floats, default=[0.0], help="raw thresholds (the old knob)")
     ap.add_argument("--baseline-thresholds", type=_floats, default=[-0.5, 0.0, 0.5, 1.0],
-                    help="raw thresholds of the fast-plus baseline (fast-plus-bB models run threshold 0)")
+                    help="raw thresholds of the fast-plus-l1 baseline (fast-plus-l1-bB models run threshold 0)")
     ap.add_argument("--trust-endpoints", type=float, default=None, metavar="RAD",
                     help="also run every knob with states within RAD of an endpoint taken as free")
     ap.add_argument("--trust-only", action="store_true", help="with --trust-endpoints: only the trusting runs")
@@ -447,7 +448,7 @@ def main(argv: list[str] | None = None) -> dict:
     if args.runs < 1:
         ap.error(f"--runs: expected a whole number >= 1, got {args.runs}")
     if args.quick:
-        args.scenes, args.models, args.problems = "paper/dof-2arms-0", "fast-logistic,fast-plus-b2", 2
+        args.scenes, args.models, args.problems = "paper/dof-2arms-0", "fast-logistic,fast-plus-l1-b2", 2
         args.eps, args.thresholds, args.time = [0.2, 0.3], [0.0], 1.0
         args.trust_endpoints, args.recheck = args.trust_endpoints or 0.2, args.recheck or 4.0
         args.train, args.calibration, args.test = 2000, 800, 800
@@ -481,7 +482,7 @@ def main(argv: list[str] | None = None) -> dict:
             if args.calibration_only:
                 continue
             entries = []
-            raw = args.baseline_thresholds if mname == "fast-plus" else [0.0] if is_baseline(mname) else args.thresholds
+            raw = args.baseline_thresholds if mname == "fast-plus-l1" else [0.0] if is_baseline(mname) else args.thresholds
             for t in raw:
                 entries.append(CheckerEntry(f"thr {t:g}", model, t))
             for eps in [] if is_baseline(mname) else args.eps:  # the old knobs run uncalibrated

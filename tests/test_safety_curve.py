@@ -33,8 +33,8 @@ def test_quick_run_outputs_are_consistent(tmp_path, monkeypatch):
         assert t["valid_pct"] <= t["found_pct"] <= 100 - t["refused_pct"] + 1e-9
         assert 100 * np.mean([r["gt_valid"] == "True" for r in mine]) == pytest.approx(t["valid_pct"])
     beta_knobs = {"thr 0 +recheck4", "thr 0 +trust0.2 +recheck4"}  # a beta model runs threshold 0 only
-    assert {t["knob"] for t in table if t["model"] == "fast-plus-b2"} == beta_knobs
-    assert {d["raw"] for d in summary["dominance"] if d["model"] == "fast-plus-b2"} == beta_knobs
+    assert {t["knob"] for t in table if t["model"] == "fast-plus-l1-b2"} == beta_knobs
+    assert {d["raw"] for d in summary["dominance"] if d["model"] == "fast-plus-l1-b2"} == beta_knobs
     knobs = {t["knob"] for t in table}
     assert any("+trust" in k for k in knobs) and all("+recheck4" in k for k in knobs)
     assert {c["eps"] for c in summary["calibration"]} >= {0.01, 0.02, 0.05, 0.1}
@@ -88,16 +88,16 @@ def test_baseline_points_are_compared_with_the_recommended_models_calibrated_poi
 
     base = "fast-plus-logistic"
     table = [pt(base, "eps 0.01 +trust0.3", 80, 60), pt(base, "eps 0.05 +trust0.3", 95, 20),
-             pt("fast-plus-b5", "thr 0 +trust0.3", 78, 55), pt("fast-plus-b2", "thr 0 +trust0.3", 90, 30),
-             pt("fast-plus", "thr 1 +trust0.3", 60, 61),
+             pt("fast-plus-l1-b5", "thr 0 +trust0.3", 78, 55), pt("fast-plus-l1-b2", "thr 0 +trust0.3", 90, 30),
+             pt("fast-plus-l1", "thr 1 +trust0.3", 60, 61),
              pt("fast-plus-logistic-c2cm", "eps 0.01 +trust0.3", 99, 99)]  # another model's point: never used
     dom = {d["model"]: d for d in bench.dominance(table)}
-    assert set(dom) == {"fast-plus-b5", "fast-plus-b2", "fast-plus"}
-    assert dom["fast-plus-b5"]["dominated"] and dom["fast-plus-b5"]["best_calibrated"].startswith("eps 0.01")
-    assert not dom["fast-plus-b2"]["dominated"]  # only eps 0.05 finds 90 %, with 20 % valid
-    assert not dom["fast-plus"]["dominated"]  # eps 0.01 finds more often, with 1 point fewer valid
-    assert bench.base_model("fast-plus-b5") == base and bench.base_model("fast-logistic") == "fast-logistic"
-    assert bench.is_baseline("fast-plus") and not bench.is_baseline("fast-plus-logistic-c2cm")
+    assert set(dom) == {"fast-plus-l1-b5", "fast-plus-l1-b2", "fast-plus-l1"}
+    assert dom["fast-plus-l1-b5"]["dominated"] and dom["fast-plus-l1-b5"]["best_calibrated"].startswith("eps 0.01")
+    assert not dom["fast-plus-l1-b2"]["dominated"]  # only eps 0.05 finds 90 %, with 20 % valid
+    assert not dom["fast-plus-l1"]["dominated"]  # eps 0.01 finds more often, with 1 point fewer valid
+    assert bench.base_model("fast-plus-l1-b5") == base and bench.base_model("fast-logistic") == "fast-logistic"
+    assert bench.is_baseline("fast-plus-l1") and not bench.is_baseline("fast-plus-logistic-c2cm")
 
 
 def test_points_that_skipped_a_scene_are_not_compared():
@@ -119,8 +119,8 @@ def test_a_clearance_model_name_without_a_number_is_refused_naming_models():
 
 def test_bad_model_names_exit_2_before_any_work(tmp_path, capsys):
     bench = load_benchmark("safety_curve")
-    for models in ("fast-plus-logistic-cXcm", "fast-logistic-c-1cm", "svm", ",", "fast-plus-b0",
-                   "fast-plus-bnan", "fast-plus-b", "fast-plus-logistic-b2"):
+    for models in ("fast-plus-logistic-cXcm", "fast-logistic-c-1cm", "svm", ",", "fast-plus-l1-b0",
+                   "fast-plus-l1-bnan", "fast-plus-l1-b", "fast-plus-b2", "fast-plus"):
         with pytest.raises(SystemExit) as exc:
             bench.main(["--models", models, "--out", str(tmp_path / "out")])
         assert exc.value.code == 2 and "--models" in capsys.readouterr().err
@@ -129,5 +129,5 @@ def test_bad_model_names_exit_2_before_any_work(tmp_path, capsys):
         bench.main(["--runs", "0", "--out", str(tmp_path / "out")])
     assert exc.value.code == 2 and "--runs" in capsys.readouterr().err
     assert not (tmp_path / "out").exists()
-    assert bench.check_model_names("paper,fast-plus-logistic-c2cm,fast-logistic-c0.5cm,fast-plus-b5,fast-plus") == [
-        "paper", "fast-plus-logistic-c2cm", "fast-logistic-c0.5cm", "fast-plus-b5", "fast-plus"]
+    assert bench.check_model_names("paper,fast-plus-logistic-c2cm,fast-logistic-c0.5cm,fast-plus-l1-b5,fast-plus-l1") == [
+        "paper", "fast-plus-logistic-c2cm", "fast-logistic-c0.5cm", "fast-plus-l1-b5", "fast-plus-l1"]

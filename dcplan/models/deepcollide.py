@@ -48,19 +48,23 @@ CHUNK = 8192  # configurations per inference chunk (bounds memory)
 FAST_SETTING = {"L": 8, "width": 64}
 
 #: The recommended setting: the paper's network trained on 10x the paper's uniform samples
-#: (:data:`PLUS_TRAIN`) for 12 epochs (the same cosine schedule over 12 epochs: ~6,700 steps).
-#: Measured on paper/pareto-0..2 (seed 0, 5,000 test samples each; benchmarks/paper_pareto.py):
-#: 92.4 % mean accuracy (89.9 / 93.7 / 93.7), TPR 94.0 %, against the paper recipe's 87.1 % on 30k
-#: (84.6 / 88.5 / 88.3); on pareto-0, 100k samples x 20 epochs gave 88.5 %.
+#: (:data:`PLUS_TRAIN`) for 12 epochs (the same cosine schedule over 12 epochs: ~6,700 steps) with
+#: the logistic loss. With the paper's L1 loss it measured, on paper/pareto-0..2 (seed 0, 5,000 test
+#: samples each; benchmarks/paper_pareto.py), 92.1 % mean accuracy, TPR 93.9 %, against the paper
+#: recipe's 87.3 % on 30k; on pareto-0, 100k samples x 20 epochs gave 88.5 %. The logistic loss
+#: (scores that carry uncertainty, issue 12) is also more accurate: on paper/dof-5arms-0 (35 DoF,
+#: 91.3 % occupied) 94.38 % against L1's 93.70 % (20 L1 epochs: 94.20 %), TNR 65.4 % against 53.8 %.
 #: Labelling 300k takes ~30-80 s on 2 cores; training is ~3.4M sample-epochs, ~2 min at the
 #: ~33 us per sample-epoch the paper network costs on 2 idle cores (far longer on a busy machine).
-PLUS_SETTING: dict[str, Any] = {"epochs": 12}
+PLUS_SETTING: dict[str, Any] = {"epochs": 12, "loss": "logistic"}
 PLUS_TRAIN = 300_000
 
-#: The fast network (:data:`FAST_SETTING`) with the recommended setting's data and epochs, at the
-#: fast setting's single-state cost: measured on paper/pareto-0..2 (seed 0) 90.3 % mean accuracy
-#: (87.4 / 92.0 / 91.5); on pareto-0 the fast setting gave 83.5 % on 30k and 86.2 % on 100k x 20.
-FAST_PLUS_SETTING: dict[str, Any] = {**FAST_SETTING, "epochs": 12}
+#: The fast network (:data:`FAST_SETTING`) with the recommended setting's data, epochs and loss, at
+#: the fast setting's single-state cost: measured on paper/pareto-0..2 (seed 0, 5,000 test samples)
+#: 92.87 % mean accuracy (90.64 / 93.94 / 94.02) with the logistic loss against 90.45 % (87.78 /
+#: 92.02 / 91.54) with L1; on paper/dof-2arms-0..2 (14 DoF) 95.33 % against 93.31 %. On pareto-0 the
+#: fast setting gave 83.5 % on 30k and 86.2 % on 100k x 20 (L1).
+FAST_PLUS_SETTING: dict[str, Any] = {**FAST_SETTING, "epochs": 12, "loss": "logistic"}
 
 #: Named DeepCollide settings, selectable by name in ``dcplan train --model``, ``dcplan demo
 #: --checker`` and ``dcplan plan --checker``: name -> (settings over the defaults, the number of
