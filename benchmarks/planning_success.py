@@ -44,6 +44,7 @@ from dcplan.problems import load_problems
 from dcplan.scene import load_scene
 
 PROBLEMS = Path(__file__).resolve().parent / "problems"
+MAX_TRAIN = 10_000_000  # --train: uniform samples labelled per model, at most
 FASTRON = {"gamma": 10, "beta": 100, "max_support_points": 3000, "max_updates": 5000}
 #: ``--quick``: the smoke run's sizes, and its models (DeepCollide, Fastron FK) instead of the above.
 QUICK = {"scenes": "paper/dof-2arms-0", "presets": "RRTConnect", "time": 2.0, "train": 1500, "thresholds": "0,1",
@@ -98,8 +99,8 @@ def main(argv: list[str] | None = None) -> dict:
     if args.model != "deepcollide" and not args.certify:
         ap.error("--model applies to --certify runs (the plain runs compare the paper setting and Fastron FK)")
     args.train = named_train if args.train is None else args.train
-    if args.train < 1:
-        ap.error(f"--train: expected a whole number >= 1, got {args.train}")
+    if not 1 <= args.train <= MAX_TRAIN:
+        ap.error(f"--train: expected a whole number in [1, {MAX_TRAIN}], got {args.train}")
     args.models = (dict(named), FASTRON)
     if args.quick:
         vars(args).update(QUICK)

@@ -110,6 +110,7 @@ MODEL_NAMES = ("paper, fast, fast-logistic, fast-logistic-cCMcm, fast-plus-logis
 BETA_PREFIX = "fast-plus-l1-b"
 #: The recommended calibrated model: the baselines' points are compared with its calibrated points.
 RECOMMENDED = "fast-plus-logistic"
+MAX_RUNS = 1000  # --runs: planner seeds per problem and knob
 
 
 def _number_of(name: str, prefix: str, suffix: str, what: str, low: float, low_ok: bool) -> float:
@@ -124,7 +125,7 @@ def _number_of(name: str, prefix: str, suffix: str, what: str, low: float, low_o
 
 
 def _beta_of(name: str) -> float:
-    """Beta of a ``fast-plus-logistic-bB`` model name."""
+    """Beta of a ``fast-plus-l1-bB`` model name."""
     return _number_of(name, BETA_PREFIX, "", "B", 0, low_ok=False)
 
 
@@ -259,7 +260,7 @@ def dominance(table: list[dict]) -> list[dict]:
     """Per (group, model) and raw-threshold point: does a calibrated point match it?
 
     For each raw point (``thr ...``: found f, valid v), the calibrated points (``eps ...``) of the
-    same group and of the model's :func:`base_model` (itself; beta 1's for a beta model) with
+    same group and of the model's :func:`base_model` (itself; :data:`RECOMMENDED` for a baseline) with
     found >= f; the raw point is dominated when one of them has valid >= v.
     Only :func:`complete` points take part.
     ``best_calibrated`` is None when no calibrated point finds as often (the curve does not reach it).
@@ -410,7 +411,14 @@ def write_outputs(out: Path, args: argparse.Namespace, rows: list[dict], table: 
 
 
 def _floats(text: str) -> list[float]:
-    return [float(v) for v in text.split(",") if v.strip()]
+    """Comma-separated finite numbers (argparse type: a NaN or inf threshold or EPS is refused)."""
+    try:
+        out = [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from None
+    if not all(math.isfinite(v) for v in out):
+        raise argparse.ArgumentTypeError(f"expected finite numbers, got {text!r}")
+    return out
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -445,8 +453,8 @@ def main(argv: list[str] | None = None) -> dict:
         check_model_names(args.models)
     except DcplanError as exc:
         ap.error(str(exc))
-    if args.runs < 1:
-        ap.error(f"--runs: expected a whole number >= 1, got {args.runs}")
+    if not 1 <= args.runs <= MAX_RUNS:
+        ap.error(f"--runs: expected a whole number in [1, {MAX_RUNS}], got {args.runs}")
     if args.quick:
         args.scenes, args.models, args.problems = "paper/dof-2arms-0", "fast-logistic,fast-plus-l1-b2", 2
         args.eps, args.thresholds, args.time = [0.2, 0.3], [0.0], 1.0

@@ -137,3 +137,16 @@ def test_quick_mode_runs_and_writes_consistent_outputs(script, tmp_path):
         json.loads(p.read_text())  # every JSON output parses
     assert all(p.stat().st_size > 0 for p in mds)
     CHECKS.get(script.stem, lambda _: None)(out)
+
+
+def test_planning_success_refuses_bad_train_and_model_before_any_work(tmp_path, capsys):
+    from benchmark_module import load_benchmark
+
+    bench = load_benchmark("planning_success")
+    out = tmp_path / "out"
+    for argv, flag in ((["--train", "0"], "--train"), (["--train", "99999999999"], "--train"),
+                       (["--model", "deepcollide-plus"], "--model"), (["--model", "svm", "--certify", "roadmap"], "--model")):
+        with pytest.raises(SystemExit) as exc:
+            bench.main([*argv, "--out", str(out)])
+        assert exc.value.code == 2 and flag in capsys.readouterr().err
+    assert not out.exists()

@@ -125,9 +125,11 @@ def test_bad_model_names_exit_2_before_any_work(tmp_path, capsys):
             bench.main(["--models", models, "--out", str(tmp_path / "out")])
         assert exc.value.code == 2 and "--models" in capsys.readouterr().err
     assert not (tmp_path / "out").exists()
-    with pytest.raises(SystemExit) as exc:
-        bench.main(["--runs", "0", "--out", str(tmp_path / "out")])
-    assert exc.value.code == 2 and "--runs" in capsys.readouterr().err
+    for flag, value in (("--runs", "0"), ("--runs", "1000000"), ("--baseline-thresholds", "0,nan"),
+                        ("--thresholds", "inf"), ("--eps", "0.1,x")):
+        with pytest.raises(SystemExit) as exc:
+            bench.main([flag, value, "--out", str(tmp_path / "out")])
+        assert exc.value.code == 2 and flag in capsys.readouterr().err
     assert not (tmp_path / "out").exists()
     assert bench.check_model_names("paper,fast-plus-logistic-c2cm,fast-logistic-c0.5cm,fast-plus-l1-b5,fast-plus-l1") == [
         "paper", "fast-plus-logistic-c2cm", "fast-logistic-c0.5cm", "fast-plus-l1-b5", "fast-plus-l1"]
