@@ -22,7 +22,7 @@ from dcplan.planning import random_query, set_ompl_log_level, verify_path
 from dcplan.planning.certify import STRATEGIES, Certifier
 from dcplan.planning.checkers import first_collision
 from dcplan.planning.corrections import Corrections
-from dcplan.planning.roadmap import COLLIDES, FREE, CorrectedChecker, LazyRoadmap
+from dcplan.planning.roadmap import COLLIDES, FREE, CorrectedChecker, LazyRoadmap, _within_one, within
 from dcplan.planning.space import edge_states
 from dcplan.scene import load_scene
 
@@ -373,3 +373,16 @@ def test_a_ground_truth_fallback_tree_joins_the_memory(demo_scene, gt, queries):
         e = rm.edge_id(a, b)
         assert rm.e_prior[e] == FREE and rm.e_gt[e] == 0  # presumed free, not yet certified
     assert rm.shortest_path(ids[0], ids[1], use_prior=True) is not None
+
+
+def test_the_compiled_one_state_trust_test_agrees_with_the_batched_one():
+    """CorrectedChecker.collides_one decides "ground truth answers here" with a compiled loop; it
+    must give within()'s answer, including no anchors and a radius of 0 (never)."""
+    rng = np.random.default_rng(5)
+    for k in (0, 1, 2, 5):
+        points = rng.uniform(-1, 1, (k, 7))
+        q = rng.uniform(-1, 1, (300, 7))
+        for radius in (0.0, 0.5, 1.5, 3.0):
+            r2 = radius**2 if k and radius > 0 else -1.0
+            one = [_within_one(row, points, r2) for row in q]
+            assert one == within(q, points, radius).tolist()

@@ -329,6 +329,7 @@ class DeepCollide(CollisionModel):
         self._tab: Any = None  # TabulatedNetwork of _folded, built on first small-batch use
         self.exact_inference = False
         self._auto, self._threads_at = 1, -math.inf
+        self._one_shape = (scene.dof,)
 
     def _new_net(self) -> DeepCollideNet:
         hp = self.hp
@@ -512,6 +513,16 @@ class DeepCollide(CollisionModel):
     def _score_configuration(self, q: NDArray[np.float64]) -> float:
         tab = self.tabulated()
         return tab.score_one(q) if tab is not None else super()._score_configuration(q)
+
+    def score_one(self, q: Any) -> float:
+        """Score of one configuration (dof,) radians. A float64 array of that shape goes straight to
+        the built tabulated kernel (a planner asks ~10^5 times a query; the checks below cost ~2 us
+        of the fast setting's ~7); anything else takes the checked path."""
+        tab = self._tab
+        if tab is not None and type(q) is np.ndarray and q.dtype == np.float64 and q.shape == self._one_shape \
+                and not self.exact_inference:
+            return tab.score_one(q)
+        return super().score_one(q)
 
     # ----------------------------------------------------------------- files
 

@@ -32,6 +32,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
@@ -88,6 +89,20 @@ def within(q: NDArray[np.float64], points: NDArray[np.float64], radius: float) -
     return ((q[:, None, :] - points[None, :, :]) ** 2).sum(axis=2).min(axis=1) < radius**2
 
 
+@njit(cache=True, fastmath=True, nogil=True)
+def _within_one(q, points, r2):  # type: ignore[no-untyped-def]
+    """Whether ``q`` (dof,) lies closer than sqrt(r2) to one of ``points`` (K, dof): :func:`within`
+    for one state, compiled (numpy's reductions cost ~3 us a state, a third of a model check)."""
+    for k in range(points.shape[0]):
+        d = 0.0
+        for j in range(q.shape[0]):
+            t = q[j] - points[k, j]
+            d += t * t
+        if d < r2:
+            return True
+    return False
+
+
 class CorrectedChecker:
     """A learned checker corrected by ground truth: ``check(Q) -> bool[N]`` (True = collision).
 
@@ -113,6 +128,7 @@ class CorrectedChecker:
         self.trust_radius = float(trust_radius)
         self._model_one = single_state_function(model)
         self._gt_one = single_state_function(ground_truth)
+        self._r2 = self.trust_radius**2 if len(self.anchors) and self.trust_radius > 0 else -1.0
         self.ground_truth_checks = 0
 
     def check(self, q: NDArray[np.float64]) -> NDArray[np.bool_]:
@@ -128,11 +144,10 @@ class CorrectedChecker:
         return out
 
     def collides_one(self, q: NDArray[np.float64]) -> bool:
-        if len(self.anchors) and self.trust_radius > 0:
-            if float(((self.anchors - q) ** 2).sum(axis=1).min()) < self.trust_radius**2:
-                self.ground_truth_checks += 1
-                return bool(self._gt_one(q))
-        return bool(self._model_one(q)) or self.corrections.near_one(q)
+        if _within_one(q, self.anchors, self._r2):
+            self.ground_truth_checks += 1
+            return bool(self._gt_one(q))
+        return bool(self._model_one(q)) or (len(self.corrections) > 0 and self.corrections.near_one(q))
 
 
 def _require_number(name: str, v: Any, lo: float, hi: float = np.inf, lo_open: bool = False) -> None:
