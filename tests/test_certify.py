@@ -386,3 +386,42 @@ def test_the_compiled_one_state_trust_test_agrees_with_the_batched_one():
             r2 = radius**2 if k and radius > 0 else -1.0
             one = [_within_one(row, points, r2) for row in q]
             assert one == within(q, points, radius).tolist()
+
+
+def test_the_roadmap_search_finds_a_cheapest_usable_path(demo_scene):
+    """The compiled A* returns paths as cheap as a full Dijkstra over the usable edges (scipy's),
+    never through an edge or vertex known to collide, and None exactly when the goal is cut off."""
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import dijkstra
+
+    rng = np.random.default_rng(11)
+    rm = LazyRoadmap(demo_scene, 0.05, prior=AlwaysFree())
+    rm.connect(rm.add_vertices(rng.uniform(demo_scene.lower, demo_scene.upper, (300, demo_scene.dof))), k=6)
+    rm.e_gt[:] = rng.choice([0, FREE, COLLIDES], size=rm.n_edges, p=[0.6, 0.3, 0.1])
+    rm.e_prior[:] = rng.choice([0, FREE, COLLIDES], size=rm.n_edges, p=[0.5, 0.3, 0.2])
+    rm.v_gt[rng.choice(rm.n_vertices, 20, replace=False)] = COLLIDES
+    free = np.flatnonzero(rm.v_gt != COLLIDES)
+    island = free[0]  # every edge of one free vertex collides: no path reaches it
+    rm.e_gt[(rm.ea == island) | (rm.eb == island)] = COLLIDES
+    checked = cut_off = 0
+    for use_prior in (True, False):
+        ok = (rm.e_gt != COLLIDES) & (rm.v_gt[rm.ea] != COLLIDES) & (rm.v_gt[rm.eb] != COLLIDES)
+        if use_prior:
+            ok &= rm.e_prior != COLLIDES
+        w = np.where(rm.e_gt == FREE, rm.certified_discount, 1.0) * rm.elen + 1e-9
+        a, b, w = rm.ea[ok], rm.eb[ok], w[ok]
+        graph = csr_matrix((np.r_[w, w], (np.r_[a, b], np.r_[b, a])), shape=(rm.n_vertices,) * 2)
+        for s, g in [*rng.choice(free, size=(60, 2)), (free[1], island), (island, free[2])]:
+            best = dijkstra(graph, directed=True, indices=s)[g]
+            path = rm.shortest_path(int(s), int(g), use_prior)
+            if path is None:
+                assert not np.isfinite(best)
+                cut_off += 1
+                continue
+            eids = [rm.edge_id(u, v) for u, v in zip(path[:-1], path[1:])]
+            assert path[0] == s and path[-1] == g
+            assert all(ok[e] for e in eids)
+            cost = sum((rm.certified_discount if rm.e_gt[e] == FREE else 1.0) * rm.elen[e] + 1e-9 for e in eids)
+            assert cost == pytest.approx(best, rel=1e-9, abs=1e-9)
+            checked += 1
+    assert checked > 50 and cut_off > 0  # both kinds of answer were exercised

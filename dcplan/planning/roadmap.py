@@ -25,6 +25,7 @@ unchecked edge is presumed free, so ground truth does all the filtering.
 
 from __future__ import annotations
 
+import heapq
 import json
 import time as _time
 from dataclasses import dataclass, field
@@ -34,8 +35,6 @@ from typing import Any
 import numpy as np
 from numba import njit
 from numpy.typing import NDArray
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import dijkstra
 
 from ..errors import CollidingEndpointError, PlanningError
 from ..files import atomic_write_bytes
@@ -101,6 +100,52 @@ def _within_one(q, points, r2):  # type: ignore[no-untyped-def]
         if d < r2:
             return True
     return False
+
+
+@njit(cache=True, nogil=True)
+def _astar(indptr, nbr, eid, elen, e_gt, e_prior, v_gt, use_prior, q, s, g, discount):  # type: ignore[no-untyped-def]
+    """Predecessors (n,) of an A* search s -> g (-1: not reached); see :meth:`LazyRoadmap.shortest_path`.
+
+    Edge weights are computed on the fly from the verdict arrays (nothing is rewritten per search).
+    The heuristic ``discount`` x |q_v - q_g| is consistent (every edge costs at least ``discount``
+    x its length), so a vertex is final when it is popped and the search stops at ``g``.
+    """
+    n = indptr.shape[0] - 1
+    dist = np.full(n, np.inf)
+    pred = np.full(n, -1, dtype=np.int64)
+    closed = np.zeros(n, dtype=np.bool_)
+    dof = q.shape[1]
+
+    def h(v):  # type: ignore[no-untyped-def]
+        d = 0.0
+        for j in range(dof):
+            t = q[v, j] - q[g, j]
+            d += t * t
+        return discount * np.sqrt(d)
+
+    dist[s] = 0.0
+    heap = [(h(s), s)]
+    while len(heap) > 0:
+        _, u = heapq.heappop(heap)
+        if closed[u]:
+            continue
+        if u == g:
+            break
+        closed[u] = True
+        for k in range(indptr[u], indptr[u + 1]):
+            v = nbr[k]
+            if closed[v] or v_gt[v] == COLLIDES:
+                continue
+            e = eid[k]
+            if e_gt[e] == COLLIDES or (use_prior and e_prior[e] == COLLIDES):
+                continue
+            w = (discount if e_gt[e] == FREE else 1.0) * elen[e] + 1e-9
+            nd = dist[u] + w
+            if nd < dist[v]:
+                dist[v] = nd
+                pred[v] = u
+                heapq.heappush(heap, (nd + h(v), v))
+    return pred
 
 
 class CorrectedChecker:
@@ -290,8 +335,7 @@ class LazyRoadmap:
         self.e_prior_at = np.zeros(0, dtype=np.int64)  # corrections counted when the prior judged the edge
         self.corrections = Corrections(self.dof, self.hit_radius)
         self._edge_index: dict[tuple[int, int], int] = {}
-        self._csr: Any = None  # the search graph's structure (see _graph)
-        self._csr_pos = np.zeros(0, dtype=np.int64)
+        self._adj: Any = None  # the search graph's structure (see _adjacency)
         self.queries = 0
 
     # ------------------------------------------------------------------ graph
@@ -355,34 +399,34 @@ class LazyRoadmap:
                 pairs.extend((int(v), int(usable[j])) for j in nn[r] if np.isfinite(d2[r, j]))
         self.add_edges(pairs)
 
-    def _graph(self, use_prior: bool) -> Any:
-        """The search graph: both directions of every edge, weight inf where the edge is not usable.
-
-        The sparse structure is rebuilt only when vertices or edges were added; otherwise only the
-        weights are rewritten (a search runs after every rejected edge: rebuilding took half of it).
-        """
-        ok = self.e_gt != COLLIDES
-        if use_prior:
-            ok &= self.e_prior != COLLIDES
-        ok &= (self.v_gt[self.ea] != COLLIDES) & (self.v_gt[self.eb] != COLLIDES)
-        w = np.where(ok, np.where(self.e_gt == FREE, self.certified_discount, 1.0) * self.elen + 1e-9, np.inf)
+    def _adjacency(self) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64]]:
+        """Both directions of every edge by source vertex: (indptr (n + 1,), neighbour, edge id),
+        rebuilt only when vertices or edges were added (a search runs after every rejected edge)."""
         n, m = self.n_vertices, self.n_edges
-        if self._csr is None or self._csr.shape[0] != n or len(self._csr_pos) != 2 * m:
+        if self._adj is None or len(self._adj[0]) != n + 1 or len(self._adj[1]) != 2 * m:
             rows, cols = np.r_[self.ea, self.eb], np.r_[self.eb, self.ea]
-            order = np.lexsort((cols, rows))
-            indptr = np.r_[0, np.cumsum(np.bincount(rows, minlength=n))]
-            self._csr = csr_matrix((np.zeros(2 * m), cols[order], indptr), shape=(n, n))
-            self._csr_pos = np.empty(2 * m, dtype=np.int64)
-            self._csr_pos[order] = np.arange(2 * m)
-        self._csr.data[self._csr_pos] = np.r_[w, w]
-        return self._csr
+            order = np.argsort(rows, kind="stable")
+            indptr = np.r_[0, np.cumsum(np.bincount(rows, minlength=n))].astype(np.int64)
+            self._adj = (indptr, cols[order].astype(np.int64), np.r_[np.arange(m), np.arange(m)][order].astype(np.int64))
+        return self._adj
 
     def shortest_path(self, s: int, g: int, use_prior: bool = True) -> list[int] | None:
-        """Vertex indices of the cheapest s -> g path over usable edges, or None."""
+        """Vertex indices of the cheapest s -> g path over usable edges, or None.
+
+        An edge is usable unless ground truth, or (with ``use_prior``) the prior, found it colliding,
+        or ground truth found one of its vertices colliding; it costs its length, times
+        ``certified_discount`` when certified. A* (:func:`_astar`) with the heuristic
+        ``certified_discount`` x the straight distance to ``g`` (never above the true cost), so the
+        answer is a shortest path, found without settling the whole graph.
+        """
         if self.n_edges == 0:
             return None
-        dist, pred = dijkstra(self._graph(use_prior), directed=True, indices=s, return_predecessors=True)
-        if not np.isfinite(dist[g]):
+        if s == g:
+            return [s]
+        indptr, nbr, eid = self._adjacency()
+        pred = _astar(indptr, nbr, eid, self.elen, self.e_gt, self.e_prior, self.v_gt, bool(use_prior),
+                      self.q, int(s), int(g), self.certified_discount)
+        if pred[g] < 0:
             return None
         path = [g]
         while path[-1] != s:
