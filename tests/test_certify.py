@@ -20,6 +20,7 @@ from dcplan.groundtruth import GroundTruth
 from dcplan.models import DeepCollide
 from dcplan.planning import random_query, set_ompl_log_level, verify_path
 from dcplan.planning.certify import STRATEGIES, Certifier
+from dcplan.planning.plan import random_free_configuration
 from dcplan.planning.checkers import first_collision
 from dcplan.planning.corrections import Corrections
 from dcplan.planning.roadmap import COLLIDES, FREE, CorrectedChecker, LazyRoadmap, _within_one, within
@@ -257,6 +258,7 @@ def _bad_fields_are_refused(path, tmp_path, scene, model_id):
         arrays = {k: fh.get_tensor(k) for k in fh.keys()}  # noqa: SIM118
     cases = [("settings", "resolution", float("nan"), "resolution"), ("settings", "hit_radius", float("inf"), "hit_radius"),
              ("settings", "neighbors", 10**9, "neighbors"), ("settings", "grow_time", "fast", "grow_time"),
+             ("settings", "grow_escalation", 0.5, "grow_escalation"),
              (None, "queries", "many", "queries")]
     for section, key, value, message in cases:
         h = json.loads(json.dumps(header))
@@ -425,3 +427,39 @@ def test_the_roadmap_search_finds_a_cheapest_usable_path(demo_scene):
             assert cost == pytest.approx(best, rel=1e-9, abs=1e-9)
             checked += 1
     assert checked > 50 and cut_off > 0  # both kinds of answer were exercised
+
+
+class AlwaysColliding:
+    """A learned checker that calls everything colliding: its growths never find a path."""
+
+    kind = "always-colliding"
+
+    def check(self, q):
+        return np.ones(len(np.atleast_2d(q)), dtype=bool)
+
+    def collides_one(self, q):
+        return True
+
+
+@pytest.mark.parametrize("escalation", [1.0, 2.0])
+def test_a_growth_after_a_failed_one_gets_more_time(demo_scene, gt, monkeypatch, escalation):
+    """grow_escalation multiplies a growth's time by itself for each earlier growth of the query that
+    found no path; then the query gives up (max_failed_growths)."""
+    import importlib
+
+    plan_module = importlib.import_module("dcplan.planning.plan")  # the package exports a function of that name
+    budgets = []
+    real_plan = plan_module.plan
+
+    def recording_plan(*args, **kwargs):
+        budgets.append(kwargs["time"])
+        return real_plan(*args, **kwargs)
+
+    monkeypatch.setattr(plan_module, "plan", recording_plan)
+    rng = np.random.default_rng(2)
+    s, g = (random_free_configuration(demo_scene, rng, gt) for _ in range(2))
+    rm = LazyRoadmap(demo_scene, 0.05, prior=AlwaysColliding(), trust_radius=0.0, grow_time=0.02,
+                     grow_escalation=escalation, max_failed_growths=3)
+    rep = rm.query(gt, s, g, time=5.0)
+    assert not rep.found and rep.grown == 3 and rep.grown_found == 0
+    assert budgets == pytest.approx([0.02, 0.02 * escalation, 0.02 * escalation**2])

@@ -70,7 +70,15 @@ PRIOR_SPACING = 8
 #: and growth steps that found no path with the corrected model (its free space does not join
 #: start and goal: ground truth planning is the better bet).
 MAX_GROWTHS = 12
+#: A growth after k growths of the same query found no path may run grow_time x GROW_ESCALATION^k
+#: seconds (RRTConnect's chance to find a narrow passage grows with its time). Measured on the
+#: shipped pareto-0..2 streams (50 queries each, quiet machine, one run each), total s with the
+#: fast-plus prior / the paper prior: escalation 1 9.6 / 30.4, escalation 2 10.2 / 34.4, grow_time
+#: 0.5 without escalation 9.2 / 32.0: within the ~10 % run-to-run spread of each other; the longer
+#: growths cost most where the prior's free space does not join start and goal (paper prior,
+#: pareto-0: 4 fallbacks cost 7.6 s at escalation 1, 10.5 s at 2). So 1 (off) by default.
 MAX_FAILED_GROWTHS = 2
+GROW_ESCALATION = 1.0
 #: Tried on the shipped pareto-0/-2 streams (50 queries, paper model) and not kept, none faster
 #: beyond the run-to-run spread (~10 %): judging every new edge with the prior in one batch
 #: (pareto-2 10.2 s vs 9.9 s), joining endpoints to 30 neighbours instead of 10 (9.2 vs 9.9 s;
@@ -275,6 +283,9 @@ class LazyRoadmap:
         hit_radius: radius (rad) of the corrections: a state this close to a colliding state ground
             truth found, over the joints that place the colliding links, counts as colliding for
             the prior and while growing.
+        grow_time: seconds of a query's first learned growth (an RRTConnect that stops at its
+            first path); grow_escalation: each growth of the query that found no path multiplies
+            the next one's time by this (>= 1; 1: every growth gets ``grow_time``).
         seed: seeds the roadmap's own sampling.
     """
 
@@ -289,6 +300,7 @@ class LazyRoadmap:
         trust_radius: float = TRUST_RADIUS,
         hit_radius: float = HIT_RADIUS,
         grow_time: float = 0.25,
+        grow_escalation: float = GROW_ESCALATION,
         grow_samples: int = 200,
         tree_neighbors: int = 5,
         max_growths: int = MAX_GROWTHS,
@@ -296,6 +308,7 @@ class LazyRoadmap:
         seed: int = 0,
     ) -> None:
         positive = {"resolution": resolution, "grow_time": grow_time}
+        _require_number("grow_escalation", grow_escalation, lo=1.0, hi=64.0)
         if prior_resolution is not None:
             positive["prior_resolution"] = prior_resolution
         for name, v in positive.items():
@@ -319,6 +332,7 @@ class LazyRoadmap:
         self.trust_radius = float(trust_radius)
         self.hit_radius = float(hit_radius)
         self.grow_time = float(grow_time)
+        self.grow_escalation = float(grow_escalation)
         self.grow_samples = int(grow_samples)
         self.tree_neighbors = int(tree_neighbors)
         self.max_growths = int(max_growths)
@@ -594,7 +608,8 @@ class LazyRoadmap:
         from .plan import plan
 
         checker = CorrectedChecker(self.prior, ground_truth, ends, self.corrections, self.trust_radius)
-        budget = max(0.01, min(self.grow_time, deadline - _time.perf_counter()))
+        failed = rep.grown - 1 - rep.grown_found  # this query's growths so far that found no path
+        budget = max(0.01, min(self.grow_time * self.grow_escalation**failed, deadline - _time.perf_counter()))
         seed = int(self.rng.integers(1 << 30))
         try:
             r = plan(self.scene, checker, ends[0], ends[1], time=budget, seed=seed, simplify=False,
@@ -662,6 +677,7 @@ class LazyRoadmap:
             "trust_radius": self.trust_radius,
             "hit_radius": self.hit_radius,
             "grow_time": self.grow_time,
+            "grow_escalation": self.grow_escalation,
             "grow_samples": self.grow_samples,
             "tree_neighbors": self.tree_neighbors,
             "max_growths": self.max_growths,
