@@ -131,8 +131,9 @@ def settings_list(args: argparse.Namespace, dc_extra: dict[str, Any], fastron_ex
                 out.append(Setting("deepcollide", "deepcollide", {"L": L, "beta": beta, "sigma": sigma, **dc_extra},
                                    args.n_train, args.seeds[:1]))
         else:
+            extra = " ".join(f"{k}={v}" for k, v in dc_extra.items())
             out.append(Setting("deepcollide", "deepcollide", dict(dc_extra), args.n_train, list(args.seeds),
-                               label="deepcollide (paper recipe)"))
+                               label=f"deepcollide (paper recipe with {extra})" if extra else "deepcollide (paper recipe)"))
     for name in names:
         if name.startswith("deepcollide-"):
             kind, named = named_model(name)
@@ -266,7 +267,8 @@ def aggregate(rows: list[Row]) -> list[dict[str, Any]]:
 
 
 def verdicts(aggs: list[dict[str, Any]]) -> list[str]:
-    """One line per target of issue 13 that these rows can check: value, target, met or missed by how much."""
+    """One line per target of issue 13 that these rows can check: value, target, met or missed by how much,
+    named by the row's setting label (which says when ``--dc-set`` changed the paper's recipe)."""
     lines = []
     for a in aggs:
         for key, goal in TARGETS.get(a["name"], {}).items():
@@ -275,7 +277,7 @@ def verdicts(aggs: list[dict[str, Any]]) -> list[str]:
             ok = v <= goal if upper else v >= goal
             unit = " %" if key in ("accuracy", "tpr") else (" s" if key == "budget_s" else " us")
             miss = "" if ok else f" (missed by {abs(v - goal):.2f}{unit})"
-            lines.append(f"- {a['name']}: {key} {v:.2f}{unit} {'<=' if upper else '>='} {goal:g}{unit}: "
+            lines.append(f"- {a['setting']}: {key} {v:.2f}{unit} {'<=' if upper else '>='} {goal:g}{unit}: "
                          f"{'met' if ok else 'NOT met'}{miss}")
     return lines
 
