@@ -25,7 +25,6 @@ unchecked edge is presumed free, so ground truth does all the filtering.
 
 from __future__ import annotations
 
-import heapq
 import json
 import time as _time
 from dataclasses import dataclass, field
@@ -116,25 +115,36 @@ def _astar(indptr, nbr, eid, elen, e_gt, e_prior, v_gt, use_prior, q, s, g, disc
 
     Edge weights are computed on the fly from the verdict arrays (nothing is rewritten per search).
     The heuristic ``discount`` x |q_v - q_g| is consistent (every edge costs at least ``discount``
-    x its length), so a vertex is final when it is popped and the search stops at ``g``.
+    x its length), so a vertex is final when it is popped and the search stops at ``g``. The open
+    list is a binary heap in two preallocated arrays (one entry per relaxation: at most one per
+    directed edge, plus the start), which loads and runs faster than a compiled list of tuples.
     """
     n = indptr.shape[0] - 1
     dist = np.full(n, np.inf)
     pred = np.full(n, -1, dtype=np.int64)
     closed = np.zeros(n, dtype=np.bool_)
     dof = q.shape[1]
-
-    def h(v):  # type: ignore[no-untyped-def]
-        d = 0.0
-        for j in range(dof):
-            t = q[v, j] - q[g, j]
-            d += t * t
-        return discount * np.sqrt(d)
-
+    cap = nbr.shape[0] + 1
+    hkey = np.empty(cap)
+    hval = np.empty(cap, dtype=np.int64)
+    size = 0
     dist[s] = 0.0
-    heap = [(h(s), s)]
-    while len(heap) > 0:
-        _, u = heapq.heappop(heap)
+    hkey[0], hval[0], size = 0.0, s, 1
+    while size > 0:
+        u = hval[0]  # pop the smallest key: move the last entry to the root and sift it down
+        size -= 1
+        kk, vv, i = hkey[size], hval[size], 0
+        while True:
+            c = 2 * i + 1
+            if c >= size:
+                break
+            if c + 1 < size and hkey[c + 1] < hkey[c]:
+                c += 1
+            if hkey[c] >= kk:
+                break
+            hkey[i], hval[i] = hkey[c], hval[c]
+            i = c
+        hkey[i], hval[i] = kk, vv
         if closed[u]:
             continue
         if u == g:
@@ -147,12 +157,24 @@ def _astar(indptr, nbr, eid, elen, e_gt, e_prior, v_gt, use_prior, q, s, g, disc
             e = eid[k]
             if e_gt[e] == COLLIDES or (use_prior and e_prior[e] == COLLIDES):
                 continue
-            w = (discount if e_gt[e] == FREE else 1.0) * elen[e] + 1e-9
-            nd = dist[u] + w
+            nd = dist[u] + (discount if e_gt[e] == FREE else 1.0) * elen[e] + 1e-9
             if nd < dist[v]:
                 dist[v] = nd
                 pred[v] = u
-                heapq.heappush(heap, (nd + h(v), v))
+                d2 = 0.0
+                for j in range(dof):
+                    t = q[v, j] - q[g, j]
+                    d2 += t * t
+                key = nd + discount * np.sqrt(d2)
+                i = size  # push: append and sift up
+                size += 1
+                while i > 0:
+                    parent = (i - 1) // 2
+                    if hkey[parent] <= key:
+                        break
+                    hkey[i], hval[i] = hkey[parent], hval[parent]
+                    i = parent
+                hkey[i], hval[i] = key, v
     return pred
 
 
