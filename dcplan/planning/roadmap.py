@@ -69,15 +69,15 @@ PRIOR_SPACING = 8
 #: and growth steps that found no path with the corrected model (its free space does not join
 #: start and goal: ground truth planning is the better bet).
 MAX_GROWTHS = 12
+MAX_FAILED_GROWTHS = 2
 #: A growth after k growths of the same query found no path may run grow_time x GROW_ESCALATION^k
 #: seconds (RRTConnect's chance to find a narrow passage grows with its time). Measured on the
-#: shipped pareto-0..2 streams (50 queries each, quiet machine, one run each), total s with the
-#: fast-plus prior / the paper prior: escalation 1 9.6 / 30.4, escalation 2 10.2 / 34.4, grow_time
-#: 0.5 without escalation 9.2 / 32.0: within the ~10 % run-to-run spread of each other; the longer
-#: growths cost most where the prior's free space does not join start and goal (paper prior,
-#: pareto-0: 4 fallbacks cost 7.6 s at escalation 1, 10.5 s at 2). So 1 (off) by default.
-MAX_FAILED_GROWTHS = 2
-GROW_ESCALATION = 1.0
+#: shipped streams (50 queries, quiet machine, roadmap only, `exp` runs side by side): fast-plus
+#: prior, pareto-0: escalation 1 fell back to ground truth on query 4 in 2 of 3 runs (9.4, 5.6,
+#: 9.2 s), escalation 2 in none of 3 (5.6, 5.8, 5.8 s; grow_time 0.5 throughout: 5.3, 5.9, 5.7 s);
+#: paper prior, pareto-0..2, two runs each: 32.0 and 37.4 s at escalation 1, 37.3 and 33.2 s at 2
+#: (the spread is its pareto-0 fallbacks, 4-7 a run either way).
+GROW_ESCALATION = 2.0
 #: Tried on the shipped pareto-0/-2 streams (50 queries, paper model) and not kept, none faster
 #: beyond the run-to-run spread (~10 %): judging every new edge with the prior in one batch
 #: (pareto-2 10.2 s vs 9.9 s), joining endpoints to 30 neighbours instead of 10 (9.2 vs 9.9 s;
