@@ -35,12 +35,13 @@ class AlwaysFree:
     """A useless learned checker: everything is free."""
 
     kind = "always-free"
+    answer = False
 
     def check(self, q):
-        return np.zeros(len(np.atleast_2d(q)), dtype=bool)
+        return np.full(len(np.atleast_2d(q)), self.answer, dtype=bool)
 
     def collides_one(self, q):
-        return False
+        return self.answer
 
 
 @pytest.fixture(scope="module")
@@ -429,16 +430,11 @@ def test_the_roadmap_search_finds_a_cheapest_usable_path(demo_scene):
     assert checked > 50 and cut_off > 0  # both kinds of answer were exercised
 
 
-class AlwaysColliding:
+class AlwaysColliding(AlwaysFree):
     """A learned checker that calls everything colliding: its growths never find a path."""
 
     kind = "always-colliding"
-
-    def check(self, q):
-        return np.ones(len(np.atleast_2d(q)), dtype=bool)
-
-    def collides_one(self, q):
-        return True
+    answer = True
 
 
 @pytest.mark.parametrize("escalation", [1.0, 2.0])

@@ -127,7 +127,6 @@ def _astar(indptr, nbr, eid, elen, e_gt, e_prior, v_gt, use_prior, q, s, g, disc
     cap = nbr.shape[0] + 1
     hkey = np.empty(cap)
     hval = np.empty(cap, dtype=np.int64)
-    size = 0
     dist[s] = 0.0
     hkey[0], hval[0], size = 0.0, s, 1
     while size > 0:
